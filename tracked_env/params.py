@@ -1,0 +1,403 @@
+"""Vehicle and soil parameters: frozen dataclasses in SI units, validated, packed once into float64 arrays.
+
+Every field carries its unit, valid range and source (or rationale) in its metadata; ``describe()``
+prints them.  Frame convention everywhere: hull frame x forward, y left, z up, origin at the centre of
+gravity of the whole vehicle; world frame z up.
+
+The reference vehicle is a 4.2 t light tracked vehicle with a front drive sprocket, four small road
+wheels on torsion-bar trailing arms and a large rear road wheel on a translational track tensioner per
+side (Illg & Kraus-type real-time model; the published paper gives mass 4.2 t and mean ground pressure
+41.9 kN/m^2 and loses the other figures).  Where the paper is silent the values are chosen for a vehicle of
+this class (Wiesel-2-like: 4.8 m long, 1.9 m wide) and say so.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+G = 9.81  # standard gravity [m/s^2]
+
+
+def _f(default: Any, unit: str, lo: float, hi: float, source: str, *, lo_open: bool = False,
+       hi_open: bool = False) -> Any:
+    """A dataclass field with unit, valid range and source in its metadata."""
+    meta = {"unit": unit, "range": (lo, hi), "lo_open": lo_open, "hi_open": hi_open, "source": source}
+    if isinstance(default, (tuple, list)):
+        default = tuple(float(v) for v in default)
+        return field(default=default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _range_text(meta: dict) -> str:
+    lo, hi = meta["range"]
+    left = "(" if meta["lo_open"] else "["
+    right = ")" if meta["hi_open"] else "]"
+    return f"{left}{lo:g}, {hi:g}{right}"
+
+
+def _check_value(owner: str, name: str, value: Any, meta: dict) -> None:
+    lo, hi = meta["range"]
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{owner}.{name} must be a real number in {meta['unit']}, got {value!r} "
+                         f"({type(value).__name__}); valid range {_range_text(meta)}")
+    v = float(value)
+    bad = (not math.isfinite(v) or v < lo or v > hi or (meta["lo_open"] and v == lo)
+           or (meta["hi_open"] and v == hi))
+    if bad:
+        raise ValueError(f"{owner}.{name} = {value!r} {meta['unit']} is outside the valid range "
+                         f"{_range_text(meta)}")
+
+
+def _validate(obj: Any, sizes: dict[str, int] | None = None) -> None:
+    owner = type(obj).__name__
+    for f in dataclasses.fields(obj):
+        if "range" not in f.metadata:
+            continue
+        value = getattr(obj, f.name)
+        if isinstance(value, (tuple, list, np.ndarray)):
+            want = (sizes or {}).get(f.name)
+            if want is not None and len(value) != want:
+                raise ValueError(f"{owner}.{f.name} must have {want} entries, got {len(value)}")
+            for i, v in enumerate(value):
+                _check_value(owner, f"{f.name}[{i}]", v, f.metadata)
+            object.__setattr__(obj, f.name, tuple(float(v) for v in value))
+        else:
+            _check_value(owner, f.name, value, f.metadata)
+
+
+def describe(obj: Any) -> str:
+    """A table of the fields of a parameter dataclass: name, value, unit, valid range, source."""
+    rows = []
+    for f in dataclasses.fields(obj):
+        if "unit" in f.metadata:
+            rows.append(f"{f.name:28s} {getattr(obj, f.name)!s:40.40s} {f.metadata['unit']:12s} "
+                        f"{_range_text(f.metadata):18s} {f.metadata['source']}")
+    return "\n".join(rows)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Soil
+# ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SoilParams:
+    """Bekker pressure-sinkage and Janosi-Hanamoto shear parameters of one soil (SI units).
+
+    ``p = (k_c/b + k_phi) * z0**n * (z/z0)**n`` with z0 = 1 m, so k_c [N/m^(n+1)], k_phi [N/m^(n+2)].
+    ``tau = (c + p tan(phi)) * (1 - exp(-j/K))``.  A rigid surface (pavement) is a soil with
+    ``rigid=True``: then the pressure is a stiff damped penalty ``p = k_phi * z + damping * dz/dt`` of the
+    track pads (n = 1) and the soil keeps no multi-pass state.
+    """
+
+    n: float = _f(1.0, "-", 0.0, 3.0, "Bekker sinkage exponent (Wong, Theory of Ground Vehicles, Tab. 2.3)",
+                  lo_open=True)
+    k_c: float = _f(0.0, "N/m^(n+1)", 0.0, 1e9, "Bekker cohesive modulus (Wong Tab. 2.3)")
+    k_phi: float = _f(1e6, "N/m^(n+2)", 0.0, 1e12, "Bekker frictional modulus (Wong Tab. 2.3)", lo_open=True)
+    c: float = _f(0.0, "Pa", 0.0, 1e6, "cohesion (Wong Tab. 2.3)")
+    phi: float = _f(0.5, "rad", 0.0, math.pi / 2, "internal friction angle (Wong Tab. 2.3)", lo_open=True,
+                    hi_open=True)
+    K: float = _f(0.025, "m", 1e-4, 1.0, "Janosi-Hanamoto shear deformation modulus (Wong Sec. 2.4)")
+    k_unload: float = _f(5e7, "Pa/m", 1e3, 1e12,
+                         "unload/reload stiffness (Wong, repetitive loading, Sec. 2.3; Chrono SCM's "
+                         "elastic stiffness); rationale: stiff compared with n*p/z of the virgin curve")
+    damping: float = _f(2e4, "Pa s/m", 0.0, 1e9,
+                        "viscous pressure per penetration rate; numerical damping of the contact "
+                        "(rigid pads: rubber pad damping)")
+    rigid: bool = field(default=False, metadata={"source": "True: rigid pavement, penalty contact"})
+    name: str = field(default="custom", metadata={"source": "label"})
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.rigid, (bool, np.bool_)):
+            raise ValueError(f"SoilParams.rigid must be a bool, got {self.rigid!r}")
+        _validate(self)
+        if self.rigid and self.n != 1.0:
+            raise ValueError(f"SoilParams.n = {self.n} for a rigid soil; a rigid pavement is a linear "
+                             "penalty, valid range [1, 1]")
+
+    def k_eq(self, b: float) -> float:
+        """Equivalent modulus k_c/b + k_phi for a plate (track) width b [m]."""
+        return self.k_c / b + self.k_phi
+
+    @classmethod
+    def from_wong(cls, name: str, n: float, k_c_kN: float, k_phi_kN: float, c_kPa: float, phi_deg: float,
+                  K_m: float, **kw: Any) -> "SoilParams":
+        """Build from the units of Wong's Table 2.3 (k_c kN/m^(n+1), k_phi kN/m^(n+2), c kPa, phi deg)."""
+        return cls(n=n, k_c=k_c_kN * 1e3, k_phi=k_phi_kN * 1e3, c=c_kPa * 1e3, phi=math.radians(phi_deg),
+                   K=K_m, name=name, **kw)
+
+
+# soil table columns (packed per soil) ------------------------------------------------------------------
+SOIL_N, SOIL_KC, SOIL_KPHI, SOIL_C, SOIL_TANPHI, SOIL_K, SOIL_KU, SOIL_DAMP, SOIL_RIGID = range(9)
+N_SOIL_COLS = 9
+
+
+def pack_soil(s: SoilParams) -> np.ndarray:
+    """One row of the soil table the kernels read."""
+    return np.array([s.n, s.k_c, s.k_phi, s.c, math.tan(s.phi), s.K, s.k_unload, s.damping,
+                     1.0 if s.rigid else 0.0], dtype=np.float64)
+
+
+# ---------------------------------------------------------------------------------------------------
+# Vehicle
+# ---------------------------------------------------------------------------------------------------
+N_ARMS = 4  # torsion-bar stations per side
+N_SIDES = 2
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """The reference 4.2 t tracked vehicle.  Per-station tuples run front to rear.
+
+    Geometry is in the hull frame at the static design position (the static wheel centres are where the
+    arms sit at ``arm_angle_static``).  Stroke is positive in bump (wheel up relative to the hull).
+    """
+
+    # --- masses and inertia --------------------------------------------------------------------------
+    mass_total: float = _f(4200.0, "kg", 0.0, 1e6, "paper: 4.2 t", lo_open=True)
+    mass_road_wheel: float = _f(45.0, "kg", 0.0, 1e4,
+                                "small road wheel + half its arm; assumption for this class", lo_open=True)
+    mass_rear_wheel: float = _f(75.0, "kg", 0.0, 1e4, "large rear road wheel + tensioner slide; assumption",
+                                lo_open=True)
+    hull_box: tuple = _f((4.3, 1.9, 1.4), "m", 0.1, 50.0,
+                         "length, width, height of the uniform box whose inertia approximates the sprung "
+                         "mass (assumption: I = m/12 (a^2+b^2), Wiesel-2-like outline)")
+    inertia_scale: float = _f(0.85, "-", 0.1, 2.0,
+                              "factor on the box inertia: mass is concentrated low and central "
+                              "(assumption)", lo_open=True)
+    # --- track and contact ----------------------------------------------------------------------------
+    track_width: float = _f(0.30, "m", 0.01, 2.0, "b; with the contact length gives 41.9 kN/m^2 (paper)")
+    track_gauge: float = _f(1.60, "m", 0.2, 10.0, "lateral distance between track centre lines; assumption")
+    road_wheel_x: tuple = _f((0.82, 0.41, 0.0, -0.41), "m", -10.0, 10.0,
+                             "static x of the 4 small wheel centres; first-to-last vertex 1.64 m contact "
+                             "length: W/(2 b l) = 41.9 kN/m^2")
+    rear_wheel_x: float = _f(-0.82, "m", -10.0, 10.0, "static x of the large rear wheel centre")
+    wheel_radius: float = _f(0.165, "m", 0.01, 2.0, "small road wheel radius; assumption")
+    rear_wheel_radius: float = _f(0.22, "m", 0.01, 2.0, "large rear road wheel radius; assumption")
+    ground_z: float = _f(-0.85, "m", -10.0, 0.0, "z of the static track contact line (CG height 0.85 m)",
+                         hi_open=True)
+    sprocket_x: float = _f(1.30, "m", -10.0, 10.0, "drive sprocket centre x; assumption")
+    sprocket_z: float = _f(-0.35, "m", -10.0, 10.0, "drive sprocket centre z (0.5 m above ground)")
+    sprocket_radius: float = _f(0.22, "m", 0.01, 2.0, "drive sprocket pitch radius; assumption")
+    sprocket_inertia: float = _f(4.0, "kg m^2", 0.0, 1e4, "sprocket + final drive; assumption", lo_open=True)
+    track_mass: float = _f(220.0, "kg", 0.0, 1e5, "one track (belt) mass; assumption for a link track")
+    road_wheel_spin_inertia: float = _f(0.6, "kg m^2", 0.0, 1e3, "small road wheel about its axle")
+    rear_wheel_spin_inertia: float = _f(1.6, "kg m^2", 0.0, 1e3, "rear road wheel about its axle")
+    track_stiffness: float = _f(2.0e6, "N/m", 1e3, 1e10,
+                                "axial stiffness of the closed track loop EA/L_loop (near-inextensible; "
+                                "from the paper's link beams EA/L1 = 26.1 kN/mm per 0.1 m pitch, 2 beams, "
+                                "~6 m loop, rounded up)")
+    track_internal_damping: float = _f(15.0, "N m s/rad", 0.0, 1e5,
+                                       "viscous loss of sprocket, pins and wheel bearings at the sprocket "
+                                       "(internal track resistance, not a soil term)")
+    # --- torsion-bar stations -------------------------------------------------------------------------
+    arm_length: float = _f(0.30, "m", 0.01, 2.0, "trailing arm length pivot to wheel centre; assumption")
+    arm_angle_static: float = _f(0.5236, "rad", -1.5, 1.5,
+                                 "static arm angle below the rearward horizontal (30 deg); assumption")
+    torsion_rate: tuple = _f((1800.0, 1800.0, 1800.0, 1800.0), "N m/rad", 0.0, 1e7,
+                             "torsion-bar rate; gives ~1.2 Hz heave with the sprung mass (assumption)")
+    torsion_preload: tuple = _f((1630.0, 1340.0, 1205.0, 1150.0), "N m", 0.0, 1e7,
+                                "torsion-bar torque at the static arm angle; front stations higher (paper): "
+                                "trimmed so the hull stands level with the static arm angles on pavement "
+                                "(the front run's tension lifts the first wheel)")
+    bump_travel: float = _f(0.12, "m", 0.0, 1.0, "wheel travel from static to the bump stop", lo_open=True)
+    rebound_travel: float = _f(0.10, "m", 0.0, 1.0, "wheel travel from static to the rebound stop",
+                               lo_open=True)
+    stop_stiffness: float = _f(4e5, "N/m", 0.0, 1e9, "bump/rebound stop: F = k e (1 + (e/e_ref)^2)",
+                               lo_open=True)
+    stop_e_ref: float = _f(0.01, "m", 1e-4, 1.0, "progression length of the stops")
+    stop_damping: float = _f(4e3, "N s/m", 0.0, 1e7, "stop damping while compressed")
+    damper_stations: tuple = _f((1.0, 0.0, 0.0, 1.0), "-", 0.0, 1.0,
+                                "1 where a station has a damper: first and last torsion stations, as on "
+                                "vehicles of this class")
+    damper_velocity: tuple = _f((0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0), "m/s", 0.0, 100.0,
+                                "velocity points of the damper tables (wheel vertical velocity)")
+    damper_force_bump: tuple = _f((0.0, 250.0, 450.0, 750.0, 1300.0, 1900.0, 2800.0), "N", 0.0, 1e7,
+                                  "damper force in bump (digressive); assumption")
+    damper_force_rebound: tuple = _f((0.0, 600.0, 1100.0, 1800.0, 3000.0, 4200.0, 6000.0), "N", 0.0, 1e7,
+                                     "damper force in rebound (about 2.3x bump, usual asymmetry)")
+    # --- tensioner (rear road wheel) -------------------------------------------------------------------
+    tensioner_angle: float = _f(0.5236, "rad", 0.0, 1.5,
+                                "tensioner travel direction below the rearward horizontal (30 deg); "
+                                "assumption")
+    tensioner_stiffness: float = _f(1.5e5, "N/m", 0.0, 1e9, "tensioner spring rate", lo_open=True)
+    track_tension_static: float = _f(8000.0, "N", 0.0, 1e6,
+                                     "track tension in the static design position (~20 % of the "
+                                     "weight per track)", lo_open=True)
+    tensioner_damping: float = _f(3000.0, "N s/m", 0.0, 1e7, "tensioner damping")
+    tensioner_travel: float = _f(0.08, "m", 0.0, 1.0, "tensioner travel to its stops either way",
+                                 lo_open=True)
+    # --- actuators ------------------------------------------------------------------------------------
+    actuator_force_max: float = _f(5000.0, "N", 0.0, 1e6,
+                                   "force limit of each station's actuator (vertical at the wheel)")
+    actuator_bandwidth: float = _f(10.0, "Hz", 0.01, 1e4, "first-order lag corner of the actuators")
+    # --- drive -----------------------------------------------------------------------------------------
+    drive_torque_max: float = _f(9000.0, "N m", 0.0, 1e7, "sprocket torque limit of the speed driver")
+    driver_kp: float = _f(2500.0, "N m s/rad", 0.0, 1e8, "speed driver P gain on sprocket speed")
+    driver_ki: float = _f(15000.0, "N m/rad", 0.0, 1e9, "speed driver I gain")
+    engine_speed: tuple = _f((80.0, 150.0, 220.0, 290.0, 330.0), "rad/s", 0.0, 2000.0,
+                             "engine map speeds (800..3150 rpm)")
+    engine_torque: tuple = _f((230.0, 300.0, 320.0, 300.0, 0.0), "N m", 0.0, 1e5,
+                              "full-load engine torque at those speeds (~80 kW diesel; assumption)")
+    gear_ratio: float = _f(25.0, "-", 0.1, 1e3, "engine speed / sprocket speed (one fixed ratio)")
+    drivetrain_efficiency: float = _f(0.85, "-", 0.0, 1.0, "gearbox and final drives", lo_open=True)
+    # --- driver seat (reported accelerations) ----------------------------------------------------------
+    seat_position: tuple = _f((0.9, 0.35, 0.3), "m", -10.0, 10.0, "driver seat point in the hull frame")
+
+    def __post_init__(self) -> None:
+        _validate(self, sizes={"hull_box": 3, "road_wheel_x": 4, "torsion_rate": 4, "torsion_preload": 4,
+                               "damper_stations": 4, "damper_velocity": 7, "damper_force_bump": 7,
+                               "damper_force_rebound": 7, "engine_speed": 5, "engine_torque": 5,
+                               "seat_position": 3})
+        if any(np.diff(self.damper_velocity) <= 0):
+            raise ValueError(f"VehicleParams.damper_velocity = {self.damper_velocity} must be strictly "
+                             "increasing from 0")
+        if any(np.diff(self.engine_speed) <= 0):
+            raise ValueError(f"VehicleParams.engine_speed = {self.engine_speed} must be strictly increasing")
+        if self.unsprung_mass >= self.mass_total:
+            raise ValueError(f"VehicleParams.mass_road_wheel/mass_rear_wheel: unsprung mass "
+                             f"{self.unsprung_mass} kg must be below mass_total = {self.mass_total} kg")
+        xs = list(self.road_wheel_x) + [self.rear_wheel_x]
+        if any(np.diff(xs) >= 0):
+            raise ValueError(f"VehicleParams.road_wheel_x, rear_wheel_x = {xs} must decrease front to rear")
+
+    # derived values (functions, not default expressions) -------------------------------------------
+    @property
+    def unsprung_mass(self) -> float:
+        return 2 * (N_ARMS * self.mass_road_wheel + self.mass_rear_wheel)
+
+    @property
+    def contact_length(self) -> float:
+        """Nominal contact length: first to last road-wheel vertex [m]."""
+        return self.road_wheel_x[0] - self.rear_wheel_x
+
+    @property
+    def mean_ground_pressure(self) -> float:
+        """W / (2 b l) [Pa]."""
+        return self.mass_total * G / (2 * self.track_width * self.contact_length)
+
+    def replace(self, **changes: Any) -> "VehicleParams":
+        return dataclasses.replace(self, **changes)
+
+
+# ---------------------------------------------------------------------------------------------------
+# packing: one float64 vector per vehicle; names -> offsets
+# ---------------------------------------------------------------------------------------------------
+_P_FIELDS = [
+    # name, size
+    ("m_hull", 1), ("inertia", 3), ("m_wheel", 5), ("b", 1), ("gauge", 1),
+    ("wheel_static", 10),    # x,z of the 5 wheel centres (hull frame, per side identical)
+    ("wheel_r", 5), ("pivot", 8),  # pivot x,z of the 4 arms
+    ("arm_len", 1), ("arm_angle0", 1), ("k_tor", 4), ("tau_pre", 4), ("bump", 1), ("rebound", 1),
+    ("k_stop", 1), ("e_stop", 1), ("c_stop", 1), ("damper_on", 4), ("dv", 7), ("dfb", 7), ("dfr", 7),
+    ("tens_dir", 2), ("k_tens", 1), ("tens_pre", 1), ("c_tens", 1), ("tens_travel", 1),
+    ("sprocket", 3),         # x, z, r
+    ("j_belt", 1), ("k_track", 1), ("track_free_len", 1), ("c_track", 1),
+    ("f_act_max", 1), ("act_tau", 1),
+    ("tq_max", 1), ("kp", 1), ("ki", 1), ("eng_w", 5), ("eng_t", 5), ("gear", 1), ("eta", 1),
+    ("seat", 3),
+]
+P_OFF: dict[str, int] = {}
+_o = 0
+for _name, _size in _P_FIELDS:
+    P_OFF[_name] = _o
+    _o += _size
+N_PARAMS = _o
+
+
+def wheel_geometry(vp: VehicleParams) -> dict[str, np.ndarray]:
+    """Static wheel centres, arm pivots and tensioner direction in the hull frame (x, z)."""
+    r = np.array([vp.wheel_radius] * N_ARMS + [vp.rear_wheel_radius])
+    xs = np.array(list(vp.road_wheel_x) + [vp.rear_wheel_x])
+    zc = vp.ground_z + r
+    pivots = np.stack([xs[:4] + vp.arm_length * math.cos(vp.arm_angle_static),
+                       zc[:4] + vp.arm_length * math.sin(vp.arm_angle_static)], axis=1)
+    tdir = np.array([-math.cos(vp.tensioner_angle), -math.sin(vp.tensioner_angle)])
+    return {"centres": np.stack([xs, zc], axis=1), "radii": r, "pivots": pivots, "tensioner_dir": tdir}
+
+
+def track_loop_length(vp: VehicleParams) -> float:
+    """Length of the track path model in the static design position (front run + bottom + top run)."""
+    g = wheel_geometry(vp)
+    c, r = g["centres"], g["radii"]
+    sprocket_bottom = np.array([vp.sprocket_x, vp.sprocket_z - vp.sprocket_radius])
+    verts = c - np.stack([np.zeros(5), r], axis=1)
+    length = float(np.linalg.norm(verts[0] - sprocket_bottom))
+    length += float(np.sum(np.linalg.norm(np.diff(verts, axis=0), axis=1)))
+    length += float(np.linalg.norm(np.array([vp.sprocket_x, vp.sprocket_z]) - c[4]))
+    return length
+
+
+def tensioner_static_force(vp: VehicleParams) -> float:
+    """Spring force along the tensioner travel that balances the static track tension (both runs)."""
+    g = wheel_geometry(vp)
+    c, r = g["centres"], g["radii"]
+    v4 = c[3] - np.array([0.0, r[3]])
+    v5 = c[4] - np.array([0.0, r[4]])
+    e_bottom = (v4 - v5) / np.linalg.norm(v4 - v5)
+    e_top = np.array([vp.sprocket_x, vp.sprocket_z]) - c[4]
+    e_top /= np.linalg.norm(e_top)
+    pull = vp.track_tension_static * (e_bottom + e_top)
+    return float(-pull @ g["tensioner_dir"])
+
+
+def pack_vehicle(vp: VehicleParams) -> np.ndarray:
+    """The flat float64 parameter vector the kernels read (layout ``P_OFF``)."""
+    p = np.zeros(N_PARAMS)
+    g = wheel_geometry(vp)
+
+    def put(name: str, values: Any) -> None:
+        v = np.atleast_1d(np.asarray(values, dtype=np.float64)).ravel()
+        p[P_OFF[name]:P_OFF[name] + v.size] = v
+
+    m_hull = vp.mass_total - vp.unsprung_mass
+    a, w, h = vp.hull_box
+    s = vp.inertia_scale * m_hull / 12.0
+    put("m_hull", m_hull)
+    put("inertia", [s * (w * w + h * h), s * (a * a + h * h), s * (a * a + w * w)])
+    put("m_wheel", [vp.mass_road_wheel] * 4 + [vp.mass_rear_wheel])
+    put("b", vp.track_width)
+    put("gauge", vp.track_gauge)
+    put("wheel_static", g["centres"].ravel())
+    put("wheel_r", g["radii"])
+    put("pivot", g["pivots"].ravel())
+    put("arm_len", vp.arm_length)
+    put("arm_angle0", vp.arm_angle_static)
+    put("k_tor", vp.torsion_rate)
+    put("tau_pre", vp.torsion_preload)
+    put("bump", vp.bump_travel)
+    put("rebound", vp.rebound_travel)
+    put("k_stop", vp.stop_stiffness)
+    put("e_stop", vp.stop_e_ref)
+    put("c_stop", vp.stop_damping)
+    put("damper_on", vp.damper_stations)
+    put("dv", vp.damper_velocity)
+    put("dfb", vp.damper_force_bump)
+    put("dfr", vp.damper_force_rebound)
+    put("tens_dir", g["tensioner_dir"])
+    put("k_tens", vp.tensioner_stiffness)
+    put("tens_pre", tensioner_static_force(vp))
+    put("c_tens", vp.tensioner_damping)
+    put("tens_travel", vp.tensioner_travel)
+    put("sprocket", [vp.sprocket_x, vp.sprocket_z, vp.sprocket_radius])
+    rs = vp.sprocket_radius
+    j_belt = (vp.sprocket_inertia + vp.track_mass * rs * rs
+              + 4 * vp.road_wheel_spin_inertia * (rs / vp.wheel_radius) ** 2
+              + vp.rear_wheel_spin_inertia * (rs / vp.rear_wheel_radius) ** 2)
+    put("j_belt", j_belt)
+    put("k_track", vp.track_stiffness)
+    put("track_free_len", track_loop_length(vp) - vp.track_tension_static / vp.track_stiffness)
+    put("c_track", vp.track_internal_damping)
+    put("f_act_max", vp.actuator_force_max)
+    put("act_tau", 1.0 / (2 * math.pi * vp.actuator_bandwidth))
+    put("tq_max", vp.drive_torque_max)
+    put("kp", vp.driver_kp)
+    put("ki", vp.driver_ki)
+    put("eng_w", vp.engine_speed)
+    put("eng_t", vp.engine_torque)
+    put("gear", vp.gear_ratio)
+    put("eta", vp.drivetrain_efficiency)
+    put("seat", vp.seat_position)
+    return p

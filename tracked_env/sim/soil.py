@@ -1,0 +1,88 @@
+"""Scalar soil kernels: terrain lookup, Bekker pressure with unload/reload, Janosi-Hanamoto shear."""
+import math
+
+import numpy as np
+
+from tracked_env.params import (SOIL_C, SOIL_DAMP, SOIL_K, SOIL_KC, SOIL_KPHI, SOIL_KU, SOIL_N,
+                                SOIL_RIGID, SOIL_TANPHI)
+from tracked_env.sim.jit import njit
+
+
+@njit
+def grid_cell(gv, x, y):
+    """Lower-left node (i, j) and fractions (tx, ty) of (x, y); i = -1 when off the map."""
+    cell = gv[2]
+    nx = int(gv[3])
+    ny = int(gv[4])
+    fx = (x - gv[0]) / cell
+    fy = (y - gv[1]) / cell
+    if not (fx >= 0.0 and fx <= nx - 1 and fy >= 0.0 and fy <= ny - 1):
+        return -1, -1, 0.0, 0.0
+    i = int(fx)
+    j = int(fy)
+    if i > nx - 2:
+        i = nx - 2
+    if j > ny - 2:
+        j = ny - 2
+    return i, j, fx - i, fy - j
+
+
+@njit
+def bilinear(grid, i, j, tx, ty):
+    """Bilinear value at the fractions (tx, ty) of cell (i, j)."""
+    return ((1.0 - tx) * (1.0 - ty) * grid[i, j] + tx * (1.0 - ty) * grid[i + 1, j]
+            + (1.0 - tx) * ty * grid[i, j + 1] + tx * ty * grid[i + 1, j + 1])
+
+
+@njit
+def bilinear_grad(grid, i, j, tx, ty, cell):
+    """(dh/dx, dh/dy) of the bilinear surface."""
+    gx = ((1.0 - ty) * (grid[i + 1, j] - grid[i, j]) + ty * (grid[i + 1, j + 1] - grid[i, j + 1])) / cell
+    gy = ((1.0 - tx) * (grid[i, j + 1] - grid[i, j]) + tx * (grid[i + 1, j + 1] - grid[i + 1, j])) / cell
+    return gx, gy
+
+
+@njit
+def soil_pressure(delta, rut, n, keq, ku, rigid):
+    """Normal pressure [Pa], its derivative dp/d(delta) [Pa/m] and whether the soil yields.
+
+    ``delta``: sinkage below the original surface [m]; ``rut``: plastic sinkage already there [m].
+    Virgin loading follows Bekker ``keq * delta**n`` (keq = k_c/b + k_phi, z0 = 1 m); below the virgin curve
+    the soil reloads along the stiff line ``ku * (delta - rut)`` (Wong's repetitive loading); the pressure is
+    the smaller of the two, and it yields where the virgin curve is the smaller: then the plastic sinkage
+    becomes ``delta - p / ku`` (the caller writes it into the multi-pass state).
+    A rigid surface is the penalty ``keq * delta``.
+    """
+    if rigid:
+        if delta <= 0.0:
+            return 0.0, 0.0, False
+        return keq * delta, keq, False
+    if delta <= rut:
+        return 0.0, 0.0, False
+    p_reload = ku * (delta - rut)
+    p_virgin = keq * delta ** n
+    if p_virgin < p_reload:
+        return p_virgin, n * p_virgin / delta, True
+    return p_reload, ku, False
+
+
+@njit
+def soil_row(table, k, b):
+    """(n, keq, ku, rigid, c, tan_phi, K, damping) of soil k for track width b."""
+    n = table[k, SOIL_N]
+    keq = table[k, SOIL_KC] / b + table[k, SOIL_KPHI]
+    return (n, keq, table[k, SOIL_KU], table[k, SOIL_RIGID] > 0.5, table[k, SOIL_C],
+            table[k, SOIL_TANPHI], table[k, SOIL_K], table[k, SOIL_DAMP])
+
+
+@njit
+def janosi_hanamoto(p, j_mag, c, tan_phi, K):
+    """Shear stress magnitude [Pa] at pressure p and shear displacement magnitude j_mag."""
+    return (c + p * tan_phi) * (1.0 - math.exp(-j_mag / K))
+
+
+@njit
+def nearest_soil(soil_index, i, j, tx, ty):
+    ii = i + 1 if tx >= 0.5 else i
+    jj = j + 1 if ty >= 0.5 else j
+    return soil_index[ii, jj]
