@@ -126,7 +126,8 @@ class Simulator:
         return {"diverged": bool(s & STATUS_DIVERGED), "off_map": bool(s & STATUS_OFF_MAP)}
 
     def command(self, env: int = 0, speed: float = 0.0, yaw_rate: float = 0.0, mode: int = 0,
-                actuators: np.ndarray | None = None, hold: bool = False, sprocket_speed: float = 0.0) -> None:
+                actuators: np.ndarray | None = None, hold: bool = False, sprocket_speed: float = 0.0,
+                lift: float = 0.0) -> None:
         """Set one vehicle's command row."""
         row = np.zeros(N_CMD)
         if actuators is not None:
@@ -136,6 +137,7 @@ class Simulator:
         row[C_MODE] = mode
         row[layout.C_HOLD] = 1.0 if hold else 0.0
         row[C_SPROCKET] = sprocket_speed
+        row[layout.C_LIFT] = lift
         _check_finite("command", row)
         if mode not in (0, 1, 2, 3):
             raise ValueError(f"command mode = {mode!r} must be 0, 1, 2 or 3")

@@ -70,7 +70,8 @@ C_MODE = 10        # 0 speed PI on the sprockets, 1 PI limited by the engine map
                    # speed C_SPROCKET, 3 free sprockets (towed, zero torque)
 C_HOLD = 11        # 1: a dynamometer holds the hull's forward speed at C_SPEED (scenarios)
 C_SPROCKET = 12    # prescribed sprocket speed [rad/s] for mode 2
-N_CMD = 13
+C_LIFT = 13        # vertical force on the hull CG [N] (a crane; scenarios lower the vehicle with it)
+N_CMD = 14
 MODE_SPEED_PI, MODE_ENGINE, MODE_PRESCRIBED, MODE_FREE = 0, 1, 2, 3
 
 # ---- outputs ----------------------------------------------------------------------------------------

@@ -464,6 +464,9 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
         jbase = L.S_J + s * N_NODES * 2
         order_fwd = v_belt[s] >= 0.0
         vb = v_belt[s]
+        # Wong: j(x) accumulates from the first contact to the rear, through unloaded gaps between the
+        # wheels (the belt element stays the same; where it carries no pressure it carries no shear stress)
+        engaged = False
         for step_i in range(N_NODES):
             nidx = step_i if order_fwd else N_NODES - 1 - step_i
             # local tangent (front -> rear) and normal (up) in the hull x-z plane
@@ -485,14 +488,16 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
             A = b * trib[nidx]
             j0 = st[jbase + 2 * nidx]
             j1 = st[jbase + 2 * nidx + 1]
-            if p <= 0.0 or soilk[nidx] < 0:
+            if soilk[nidx] < 0 or (p <= 0.0 and not engaged):
+                # ahead of the first contact (or off the map) the belt carries no shear displacement
                 st[jbase + 2 * nidx] = 0.0
                 st[jbase + 2 * nidx + 1] = 0.0
                 continue
+            engaged = True
             sk = soilk[nidx]
             n_, keq_, ku_, rig_, c_, tp_, K_, dm_ = soil_row(soil_table, sk, b)
             # multi-pass: does the soil yield at this node?
-            if not rig_:
+            if not rig_ and p > 0.0:
                 gi, gj, tx, ty = grid_cell(gv, tmp3[0], tmp3[1])
                 rr = bilinear(rut, gi, gj, tx, ty)
                 pv, dpv, yl = soil_pressure(dlt[nidx], rr, n_, keq_, ku_, rig_)
@@ -502,10 +507,11 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
                     zp = dlt[nidx] - pv / ku_
                     _write_rut(rut, pmax, gv, tmp3[0], tmp3[1], eyhx, eyhy, 0.5 * b, zp, pv)
             # sinkage statistics
-            sink_tot[s] += dlt[nidx] * trib[nidx]
-            wsum[s] += trib[nidx]
-            if dlt[nidx] > sink_max[s]:
-                sink_max[s] = dlt[nidx]
+            if p > 0.0:
+                sink_tot[s] += dlt[nidx] * trib[nidx]
+                wsum[s] += trib[nidx]
+                if dlt[nidx] > sink_max[s]:
+                    sink_max[s] = dlt[nidx]
             # world tangent, normal, lateral
             twx = R[0, 0] * tX + R[0, 2] * tZ
             twy = R[1, 0] * tX + R[1, 2] * tZ
@@ -543,7 +549,7 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
             fsx = 0.0
             fsy = 0.0
             fsz = 0.0
-            if jm > 1e-12:
+            if jm > 1e-12 and p > 0.0:
                 tau = janosi_hanamoto(p, jm, c_, tp_, K_)
                 fl = -tau * A * j0 / jm
                 ft = -tau * A * j1 / jm
@@ -657,6 +663,7 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
             st[L.S_SPW + s] = cmd[L.C_SPROCKET]
         elif mode == L.MODE_FREE:
             tq = 0.0
+            wdot[s] = load / jb
         else:
             target = (cmd[L.C_SPEED] - cmd[L.C_YAWRATE] * ys) / rs
             e = target - w_s
@@ -684,6 +691,9 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
         # the nodes, so the hull takes the reaction of the rotor's spin-up, -(drive + load) = -J dw/dt
         if mode != L.MODE_PRESCRIBED:
             Th[1] -= tq + load
+
+    # ---- crane: a vertical force on the hull CG (scenarios lower the vehicle gently onto the soil) ------
+    Fh[2] += cmd[L.C_LIFT]
 
     # ---- dynamometer (scenarios that hold the hull speed) ---------------------------------------------
     if cmd[L.C_HOLD] > 0.5:

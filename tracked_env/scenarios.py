@@ -1,0 +1,187 @@
+"""Validation runs of the simulator.  Each returns a plain dict of floats and lists.
+
+They drive the kernels directly (no Gymnasium): ``static_settle`` lets the vehicle sink in on flat
+homogeneous soil; ``traction_vs_slip`` holds the hull speed with a dynamometer and prescribes the sprocket
+speed for each slip; ``towed_resistance`` tows the vehicle with free sprockets; ``obstacle_course`` drives
+the rigid street with six obstacles at constant commanded speed (the model's validation run).
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from tracked_env.params import G, SoilParams, VehicleParams
+from tracked_env.sim import Simulator
+from tracked_env.sim import layout as L
+from terrains.soils import get_soil
+from terrains.terrain import Terrain
+
+
+def _vehicle(vehicle: VehicleParams | None) -> VehicleParams:
+    if vehicle is None:
+        return VehicleParams()
+    if not isinstance(vehicle, VehicleParams):
+        raise ValueError(f"vehicle must be VehicleParams or None, got {type(vehicle).__name__}")
+    return vehicle
+
+
+def _check_seconds(name: str, v: float, lo: float, hi: float) -> float:
+    if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{name} = {v!r} s is outside the valid range [{lo}, {hi}]")
+    return float(v)
+
+
+def static_settle(soil: "str | SoilParams", vehicle: VehicleParams | None = None, seconds: float = 3.0,
+                  dt: float = 1e-3) -> dict:
+    """The vehicle lowered onto flat homogeneous soil and left to settle (brakes on: speed driver at 0)."""
+    vp = _vehicle(vehicle)
+    seconds = _check_seconds("static_settle.seconds", seconds, 0.2, 600.0)
+    terrain = Terrain.flat(get_soil(soil), length_m=20.0, width_m=6.0)
+    sim = Simulator(terrain, vp, dt=dt, n_newton=2)
+    sim.place(x=5.0, y=0.0)
+    # lower the vehicle onto the soil with a crane whose force falls from the weight to zero in 1.5 s
+    weight = vp.mass_total * G
+    n_lower = int(round(1.5 / dt))
+    for k in range(n_lower):
+        sim.command(speed=0.0, lift=weight * (1.0 - (k + 1) / n_lower))
+        sim.step(n_substeps=1)
+    sim.command(speed=0.0)
+    n = int(round(seconds / dt))
+    n_avg = max(1, int(0.2 / dt))
+    sim.step(n_substeps=n - n_avg)
+    acc = {k: 0.0 for k in ("fz", "sink", "clen")}
+    loads = np.zeros(10)
+    for _ in range(n_avg):
+        sim.step(n_substeps=1)
+        acc["fz"] += sim.out[0, L.O_GF + 2]
+        acc["sink"] += sim.out[0, L.O_SINK:L.O_SINK + 2].mean()
+        acc["clen"] += sim.out[0, L.O_CLEN:L.O_CLEN + 2].mean()
+        loads += sim.out[0, L.O_WLOAD:L.O_WLOAD + 10]
+    st = sim.status()
+    return {
+        "sinkage_m": acc["sink"] / n_avg,
+        "sinkage_max_m": float(sim.out[0, L.O_SINKMAX:L.O_SINKMAX + 2].max()),
+        "total_vertical_force_n": acc["fz"] / n_avg,
+        "weight_n": vp.mass_total * G,
+        "contact_length_m": vp.contact_length,
+        "contact_length_sim_m": acc["clen"] / n_avg,
+        "track_width_m": vp.track_width,
+        "wheel_loads_n": (loads / n_avg).tolist(),
+        "pitch_rad": float(sim.out[0, L.O_EULER + 1]),
+        "diverged": st["diverged"],
+    }
+
+
+def traction_vs_slip(soil: "str | SoilParams", slips: Sequence[float] = (0.05, 0.1, 0.2, 0.5),
+                     vehicle: VehicleParams | None = None, speed_mps: float = 1.0, seconds: float = 4.0,
+                     dt: float = 1e-3) -> dict:
+    """Steady thrust at prescribed slips ``i = 1 - v / (omega r)`` with the hull speed held at ``speed_mps``.
+
+    ``thrust_n``: gross tractive effort from shear along the heading (both tracks); ``drawbar_pull_n``: the
+    force the dynamometer must hold back (thrust less all resistances)."""
+    vp = _vehicle(vehicle)
+    seconds = _check_seconds("traction_vs_slip.seconds", seconds, 0.5, 600.0)
+    slips = [float(s) for s in slips]
+    for s in slips:
+        if not (math.isfinite(s) and 0.0 <= s < 1.0):
+            raise ValueError(f"traction_vs_slip.slips: {s!r} is outside the valid range [0, 1)")
+    if not (math.isfinite(speed_mps) and 0.05 <= speed_mps <= 20.0):
+        raise ValueError(f"traction_vs_slip.speed_mps = {speed_mps!r} outside [0.05, 20]")
+    thrust, pull = [], []
+    length = speed_mps * seconds + 15.0
+    for s in slips:
+        terrain = Terrain.flat(get_soil(soil), length_m=length, width_m=6.0)
+        sim = Simulator(terrain, vp, dt=dt, n_newton=2)
+        sim.place(x=3.0, speed=speed_mps)
+        w = speed_mps / ((1.0 - s) * vp.sprocket_radius)
+        sim.command(speed=speed_mps, mode=L.MODE_PRESCRIBED, hold=True, sprocket_speed=w)
+        n = int(round(seconds / dt))
+        n_avg = int(round(min(1.0, 0.4 * seconds) / dt))
+        sim.step(n_substeps=n - n_avg)
+        ft = fp = 0.0
+        for _ in range(n_avg):
+            sim.step(n_substeps=1)
+            ft += sim.out[0, L.O_THRUST:L.O_THRUST + 2].sum()
+            fp -= sim.out[0, L.O_HOLDF]
+        thrust.append(ft / n_avg)
+        pull.append(fp / n_avg)
+    return {"slip": slips, "thrust_n": thrust, "drawbar_pull_n": pull}
+
+
+def towed_resistance(soil: "str | SoilParams", vehicle: VehicleParams | None = None, speed_mps: float = 1.0,
+                     seconds: float = 5.0, dt: float = 1e-3) -> dict:
+    """Motion resistance of the vehicle towed at constant speed with free sprockets.
+
+    ``resistance_n``: the towing force; ``compaction_n``: its part from the normal pressure on inclined track
+    (the rest is the track's internal loss and shear); ``rut_depth_m``: plastic sinkage left behind."""
+    vp = _vehicle(vehicle)
+    seconds = _check_seconds("towed_resistance.seconds", seconds, 0.5, 600.0)
+    length = speed_mps * seconds + 15.0
+    terrain = Terrain.flat(get_soil(soil), length_m=length, width_m=6.0)
+    sim = Simulator(terrain, vp, dt=dt, n_newton=2)
+    sim.place(x=3.0, speed=speed_mps)
+    sim.command(speed=speed_mps, mode=L.MODE_FREE, hold=True)
+    n = int(round(seconds / dt))
+    n_avg = int(round(min(1.5, 0.4 * seconds) / dt))
+    sim.step(n_substeps=n - n_avg)
+    fr = fc = 0.0
+    for _ in range(n_avg):
+        sim.step(n_substeps=1)
+        fr += sim.out[0, L.O_HOLDF]
+        fc += sim.out[0, L.O_NDRAG:L.O_NDRAG + 2].sum()
+    # rut depth left in the track centre line, 3 m behind the vehicle's start
+    x_rut = 3.0 + 0.5 * speed_mps * seconds - 2.0
+    y_track = 0.5 * vp.track_gauge
+    rut = 0.5 * (terrain.rut_at(x_rut, y_track) + terrain.rut_at(x_rut, -y_track))
+    return {"resistance_n": fr / n_avg, "compaction_n": fc / n_avg, "rut_depth_m": rut,
+            "diverged": sim.status()["diverged"]}
+
+
+def obstacle_course(speed_mps: float = 3.0, vehicle: VehicleParams | None = None, n_obstacles: int = 6,
+                    height_m: float = 0.10, dt: float = 1e-3, sample_dt: float = 0.01,
+                    mode: int = L.MODE_SPEED_PI) -> dict:
+    """The rigid street with six obstacles driven at a constant commanded speed (speed PI on the sprockets,
+    as in the model's validation run).  Time series of pitch, speed and heave."""
+    vp = _vehicle(vehicle)
+    if not (math.isfinite(speed_mps) and 0.5 <= speed_mps <= 20.0):
+        raise ValueError(f"obstacle_course.speed_mps = {speed_mps!r} outside [0.5, 20]")
+    terrain = Terrain.obstacle_course(n_obstacles=n_obstacles, height_m=height_m)
+    sim = Simulator(terrain, vp, dt=dt)
+    sim.place(x=3.0, speed=speed_mps)
+    sim.command(speed=speed_mps, mode=mode)
+    x_end = terrain.bounds[1] - 6.0
+    k = max(1, int(round(sample_dt / dt)))
+    t, pitch, speed, heave, x = [], [], [], [], []
+    z0 = sim.state[0, L.S_POS + 2]
+    t_max = (x_end - 3.0) / speed_mps * 1.5
+    while sim.state[0, L.S_TIME] < t_max and sim.state[0, L.S_POS] < x_end:
+        sim.step(n_substeps=k)
+        if sim.status()["diverged"]:
+            break
+        t.append(float(sim.state[0, L.S_TIME]))
+        pitch.append(float(sim.out[0, L.O_EULER + 1]))
+        speed.append(float(sim.out[0, L.O_FWD]))
+        heave.append(float(sim.state[0, L.S_POS + 2] - z0))
+        x.append(float(sim.state[0, L.S_POS]))
+    return {"time_s": t, "pitch_rad": pitch, "speed_mps": speed, "heave_m": heave, "x_m": x,
+            "obstacle_x_m": [8.0 + 8.0 * i for i in range(n_obstacles)], "diverged": sim.status()["diverged"]}
+
+
+# ---- the analytic references (Bekker, Wong) ------------------------------------------------------------
+def bekker_sinkage(soil: SoilParams, pressure: float, b: float) -> float:
+    """z0 = [p / (k_c/b + k_phi)]^(1/n) [m] (Bekker)."""
+    return (pressure / soil.k_eq(b)) ** (1.0 / soil.n)
+
+
+def wong_thrust(soil: SoilParams, weight: float, b: float, length: float, slip: float) -> float:
+    """F = (A c + W tan phi) [1 - K/(i l) (1 - exp(-i l / K))], A = 2 b l (Wong, uniform pressure)."""
+    area = 2 * b * length
+    il = slip * length
+    return (area * soil.c + weight * math.tan(soil.phi)) * (1 - soil.K / il * (1 - math.exp(-il / soil.K)))
+
+
+def compaction_resistance(soil: SoilParams, z: float, b: float) -> float:
+    """R_c = b (k_c/b + k_phi) z^(n+1) / (n+1) per track [N] (Bekker)."""
+    return b * soil.k_eq(b) * z ** (soil.n + 1) / (soil.n + 1)
