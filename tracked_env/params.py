@@ -103,7 +103,7 @@ class SoilParams:
     k_unload: float = _f(5e7, "Pa/m", 1e3, 1e12,
                          "unload/reload stiffness (Wong, repetitive loading, Sec. 2.3; Chrono SCM's "
                          "elastic stiffness); rationale: stiff compared with n*p/z of the virgin curve")
-    damping: float = _f(2e4, "Pa s/m", 0.0, 1e9,
+    damping: float = _f(2e5, "Pa s/m", 0.0, 1e9,
                         "viscous pressure per penetration rate; numerical damping of the contact "
                         "(rigid pads: rubber pad damping)")
     rigid: bool = field(default=False, metadata={"source": "True: rigid pavement, penalty contact"})

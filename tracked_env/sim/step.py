@@ -477,6 +477,10 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
             tl = math.sqrt(tX * tX + tZ * tZ)
             tX /= tl
             tZ /= tl
+            if nidx >= 5 and nidx % 5 == 0:
+                # at a wheel's lowest point the track is tangent to the wheel: along the hull x axis
+                tX = -1.0
+                tZ = 0.0
             nX = tZ
             nZ = -tX
             if nZ < 0.0:
@@ -519,6 +523,15 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
             nwx = R[0, 0] * nX + R[0, 2] * nZ
             nwy = R[1, 0] * nX + R[1, 2] * nZ
             nwz = R[2, 0] * nX + R[2, 2] * nZ
+            if rig_:
+                # a rigid surface pushes along its own normal (Bekker/Wong's track-normal pressure is for
+                # soil that deforms under the track)
+                gi, gj, tx, ty = grid_cell(gv, tmp3[0], tmp3[1])
+                gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
+                gn = math.sqrt(gx * gx + gy * gy + 1.0)
+                nwx = -gx / gn
+                nwy = -gy / gn
+                nwz = 1.0 / gn
             # slip velocity of the belt at the node: hull point velocity + belt speed along the tangent
             rx = NX[nidx]
             rz = NZ[nidx]

@@ -71,6 +71,14 @@ def span_newton(u, tension, ds, b, delta0, ddelta_du, rut, n, keq, ku, rigid, da
         for i in range(2, -1, -1):
             dp[i] = (dp[i] - kt * dp[i + 1]) / cp[i]
         for i in range(4):
-            v = u[i] + dp[i]
+            step = dp[i]
+            # safeguard for concave soils (n < 1, dp/dz -> inf at z -> 0): a step may lift a node at most
+            # 90 % of the way out of the soil, so the iterate never jumps over the contact boundary
+            d = delta0[i] + ddelta_du[i] * (u[i] - u0[i])
+            if d > 0.0 and ddelta_du[i] < 0.0 and step > 0.0:
+                lim = 0.9 * d / (-ddelta_du[i])
+                if step > lim:
+                    step = lim
+            v = u[i] + step
             u[i] = v if v > 0.0 else 0.0
     return res
