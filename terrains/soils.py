@@ -5,7 +5,10 @@ converted from kN/m^(n+1), kN/m^(n+2), kPa and degrees.  K (shear deformation mo
 table; Wong, Sec. 2.4, gives typical values: about 1 cm for firm sandy terrain, 2.5 cm for loose sand and
 for undisturbed fresh snow, 0.6 cm for clay at maximum compaction; for LETE sand Table 2.3's source
 (Wong 1989) gives 1.2 cm.  The unload/reload stiffness k_unload follows Wong's repetitive-loading
-measurements (Sec. 2.3, k_u = k_0 + A_u z_max, a few 10^7 Pa/m at the sinkages met here), taken constant.
+measurements (Sec. 2.3, k_u = k_0 + A_u z_max, a few 10^7 Pa/m at the sinkages met here), taken constant:
+5e7 Pa/m (2e7 for snow).  That is 10-20x the slope n p / z of the virgin curve at road-wheel pressures for
+the soft soils but only ~5x for the stiff LETE sand, where the elastic part p / k_u is a third of the rut;
+a stiffer line needs a smaller step than 1 ms (at 2e8 Pa/m the wheels chatter and ratchet into the soil).
 
 ``rigid`` is pavement: a stiff, damped penalty on the rubber track pads (k_phi = 5e7 Pa/m: 1-2 mm pad
 compression under a road wheel), friction coefficient tan(phi) = 0.8 for rubber pads on dry asphalt, and a

@@ -297,7 +297,7 @@ _P_FIELDS = [
     ("j_belt", 1), ("k_track", 1), ("track_free_len", 1), ("c_track", 1),
     ("f_act_max", 1), ("act_tau", 1),
     ("tq_max", 1), ("kp", 1), ("ki", 1), ("eng_w", 5), ("eng_t", 5), ("gear", 1), ("eta", 1),
-    ("seat", 3),
+    ("seat", 3), ("ground_z", 1),
 ]
 P_OFF: dict[str, int] = {}
 _o = 0
@@ -400,4 +400,5 @@ def pack_vehicle(vp: VehicleParams) -> np.ndarray:
     put("gear", vp.gear_ratio)
     put("eta", vp.drivetrain_efficiency)
     put("seat", vp.seat_position)
+    put("ground_z", vp.ground_z)
     return p

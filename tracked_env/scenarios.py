@@ -90,6 +90,7 @@ def traction_vs_slip(soil: "str | SoilParams", slips: Sequence[float] = (0.05, 0
     if not (math.isfinite(speed_mps) and 0.05 <= speed_mps <= 20.0):
         raise ValueError(f"traction_vs_slip.speed_mps = {speed_mps!r} outside [0.05, 20]")
     thrust, pull = [], []
+    diverged = False
     length = speed_mps * seconds + 15.0
     for s in slips:
         terrain = Terrain.flat(get_soil(soil), length_m=length, width_m=6.0)
@@ -105,9 +106,12 @@ def traction_vs_slip(soil: "str | SoilParams", slips: Sequence[float] = (0.05, 0
             sim.step(n_substeps=1)
             ft += sim.out[0, L.O_THRUST:L.O_THRUST + 2].sum()
             fp -= sim.out[0, L.O_HOLDF]
+        if sim.status()["diverged"]:
+            diverged = True
+            ft = fp = math.nan
         thrust.append(ft / n_avg)
         pull.append(fp / n_avg)
-    return {"slip": slips, "thrust_n": thrust, "drawbar_pull_n": pull}
+    return {"slip": slips, "thrust_n": thrust, "drawbar_pull_n": pull, "diverged": diverged}
 
 
 def towed_resistance(soil: "str | SoilParams", vehicle: VehicleParams | None = None, speed_mps: float = 1.0,
@@ -131,10 +135,14 @@ def towed_resistance(soil: "str | SoilParams", vehicle: VehicleParams | None = N
         sim.step(n_substeps=1)
         fr += sim.out[0, L.O_HOLDF]
         fc += sim.out[0, L.O_NDRAG:L.O_NDRAG + 2].sum()
-    # rut depth left in the track centre line, 3 m behind the vehicle's start
-    x_rut = 3.0 + 0.5 * speed_mps * seconds - 2.0
+    # rut depth left in the track centre lines: mean over the steady part of the run (from 2 m after the start
+    # to 2 m behind the last road wheel's final position)
     y_track = 0.5 * vp.track_gauge
-    rut = 0.5 * (terrain.rut_at(x_rut, y_track) + terrain.rut_at(x_rut, -y_track))
+    x_last = float(sim.state[0, L.S_POS]) + vp.rear_wheel_x - 2.0
+    xs = np.arange(3.0 + 2.0, max(x_last, 5.1), 0.1)
+    rut = float(np.mean([0.5 * (terrain.rut_at(x, y_track) + terrain.rut_at(x, -y_track)) for x in xs]))
+    if sim.status()["diverged"]:
+        fr = fc = math.nan
     return {"resistance_n": fr / n_avg, "compaction_n": fc / n_avg, "rut_depth_m": rut,
             "diverged": sim.status()["diverged"]}
 

@@ -70,6 +70,7 @@ def table(rows: list[dict], cat: dict) -> str:
             add(s, f"thrust at slip {i} [N] (Wong)", fs, fw)
         add(s, "towed resistance [N] vs R_c(z0)", r["towed_sim_n"], r["rc_bekker_z0_n"])
         add(s, "towed resistance [N] vs R_c(rut depth)", r["towed_sim_n"], r["rc_bekker_rut_n"])
+        add(s, "its compaction part [N] vs R_c(rut depth)", r["compaction_sim_n"], r["rc_bekker_rut_n"])
     out.append(f"| - | catenary max deflection, n = 1 [mm] | {1e3 * cat['simulated_m']:.4g} | "
                f"{1e3 * cat['analytic_m']:.4g} | {100 * cat['error']:+.1f} % |")
     return "\n".join(out)

@@ -51,15 +51,17 @@ def test_static_sinkage_against_bekker(soil):
         assert r["sinkage_m"] == pytest.approx(z0, rel=0.15)
 
 
-@pytest.mark.parametrize("soil", ["sandy_loam", "lete_sand", "snow"])
+@pytest.mark.parametrize("soil", ["dry_sand", "sandy_loam", "clayey_soil", "lete_sand", "snow"])
 def test_thrust_vs_slip_against_wong(soil):
-    """Gross thrust vs Wong's uniform-pressure formula: within 15 % at slips 0.1 and 0.2 on these soils.
-    The issue's target is 10 %; the README table gives every soil and slip with the measured error (the
-    wheel-load concentration and the slip sinkage of the rear keep the model below Wong's curve)."""
+    """Gross thrust vs Wong's uniform-pressure formula: within 10 % at slips 0.1, 0.2 and 0.5 on every
+    named soil, within 15 % at 0.05 except snow (the README table has every number: at small slip the
+    wheel-load concentration toward the rear, where j is largest, lifts the model above Wong's curve)."""
     s = SOILS[soil]
-    r = sc.traction_vs_slip(soil, (0.1, 0.2), seconds=4.0)
+    r = sc.traction_vs_slip(soil, (0.05, 0.1, 0.2, 0.5), seconds=4.0)
+    assert not r["diverged"]
     for i, f in zip(r["slip"], r["thrust_n"]):
-        assert f == pytest.approx(sc.wong_thrust(s, W, B, LC, i), rel=0.15)
+        tol = 0.10 if i >= 0.1 else (0.15 if soil != "snow" else 0.35)
+        assert f == pytest.approx(sc.wong_thrust(s, W, B, LC, i), rel=tol), i
 
 
 def test_thrust_rises_with_slip_and_is_bounded_by_shear_strength():
@@ -71,17 +73,26 @@ def test_thrust_rises_with_slip_and_is_bounded_by_shear_strength():
     assert max(f) < 1.02 * limit
 
 
-def test_towed_resistance_is_the_work_of_making_the_rut():
-    """A towed track loses energy only to compaction (and internal losses): resistance is positive and of
-    the order of Bekker's R_c for the rut depth it leaves (not of z0: the wheels dig deeper)."""
-    s = SOILS["sandy_loam"]
-    r = sc.towed_resistance("sandy_loam")
+@pytest.mark.parametrize("soil", ["dry_sand", "sandy_loam", "clayey_soil", "snow"])
+def test_towed_resistance_is_the_work_of_making_the_rut(soil):
+    """Towed with free sprockets, the normal pressure on the inclined track does the work of making the
+    rut: its horizontal part matches Bekker's R_c = b (k_c/b + k_phi) z^(n+1)/(n+1) per track for the rut
+    depth z actually left, within 25 %.  (Against z0 of a uniform plate it is many times larger: the road
+    wheels dig deeper.  LETE sand is left out: with the default reload stiffness its elastic part p/k_u is a
+    third of the rut, see README.)"""
+    s = SOILS[soil]
+    r = sc.towed_resistance(soil)
     assert not r["diverged"]
-    assert r["resistance_n"] > 0
+    assert r["resistance_n"] > r["compaction_n"] > 0
     rc_rut = 2 * sc.compaction_resistance(s, r["rut_depth_m"], B)
-    assert 0.5 * rc_rut < r["resistance_n"] < 1.5 * rc_rut
+    assert r["compaction_n"] == pytest.approx(rc_rut, rel=0.25)
+
+
+def test_towed_resistance_on_pavement_is_only_internal_loss():
     rr = sc.towed_resistance("rigid")
-    assert 0 < rr["resistance_n"] < 0.1 * r["resistance_n"] + 500
+    internal = VP.track_internal_damping * (1.0 / VP.sprocket_radius) / VP.sprocket_radius * 2
+    assert abs(rr["compaction_n"]) < 50.0
+    assert rr["resistance_n"] == pytest.approx(internal, rel=0.3)
 
 
 def test_obstacle_course_pitch_follows_each_obstacle(tmp_path):

@@ -13,3 +13,7 @@ CACHE = os.environ.get("TRACKED_ENV_NO_CACHE", "0") != "1"
 
 njit = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True)
 njit_parallel = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, parallel=True)
+
+# small helpers called per contact node: inlined at numba IR level so that passing arrays into them costs no
+# reference counting (measured: without it the substep spent most of its time in NRT incref/decref)
+njit_inline = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, inline="always")

@@ -7,14 +7,16 @@ down along the tensioner, tightening the track) for wheel 4.
 
 Track nodes per side run front to rear: node 0 is the sprocket's lowest point, nodes 0..5 the straight front
 run down to the first road wheel, then four spans of 6 nodes each (shared end nodes are the wheel vertices
-5, 10, 15, 20, 25).  Node ``5 + 5 w`` is the vertex of wheel w.
+5, 10, 15, 20, 25).  Node ``5 + 5 w`` is the vertex of wheel w.  Nodes 26 and 27 lie on the track's wrap
+round the rear wheel (30 and 60 deg behind its lowest point): the entry into the soil when reversing.
 """
 N_SIDES = 2
 N_WHEELS = 5           # per side
 N_ARMS = 4             # torsion-bar wheels per side
 N_SPANS = 4            # catenary spans per side
 N_PER_SPAN = 6         # x_i = i L / 5, i = 0..5
-N_NODES = 26           # per side
+N_NODES = 28           # per side: 26 on the front run and the spans, 2 on the rear wheel's wrap
+N_REAR_WRAP = 2        # nodes at 30 and 60 deg behind the rear wheel's lowest point
 N_INTERIOR = 4         # unknown offsets per span
 
 
@@ -37,8 +39,8 @@ _STATE = [
     ("hold_int", 1),   # dynamometer integrator (scenarios that hold the hull speed) [m]
     ("time", 1),       # [s]
     ("u", 32),         # catenary offsets [side, span, 4] along the span normal [m]
-    ("j", 104),        # shear displacement [side, node, (along track, lateral)] [m]
-    ("delta_prev", 52),  # previous sinkage of each node [side, node] [m]
+    ("j", 2 * N_NODES * 2),      # shear displacement [side, node, (along track, lateral)] [m]
+    ("delta_prev", 2 * N_NODES),  # previous sinkage of each node [side, node] [m]
 ]
 S: dict[str, slice] = {}
 _o = 0

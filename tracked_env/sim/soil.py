@@ -5,10 +5,10 @@ import numpy as np
 
 from tracked_env.params import (SOIL_C, SOIL_DAMP, SOIL_K, SOIL_KC, SOIL_KPHI, SOIL_KU, SOIL_N,
                                 SOIL_RIGID, SOIL_TANPHI)
-from tracked_env.sim.jit import njit
+from tracked_env.sim.jit import njit, njit_inline
 
 
-@njit
+@njit_inline
 def grid_cell(gv, x, y):
     """Lower-left node (i, j) and fractions (tx, ty) of (x, y); i = -1 when off the map."""
     cell = gv[2]
@@ -27,14 +27,14 @@ def grid_cell(gv, x, y):
     return i, j, fx - i, fy - j
 
 
-@njit
+@njit_inline
 def bilinear(grid, i, j, tx, ty):
     """Bilinear value at the fractions (tx, ty) of cell (i, j)."""
     return ((1.0 - tx) * (1.0 - ty) * grid[i, j] + tx * (1.0 - ty) * grid[i + 1, j]
             + (1.0 - tx) * ty * grid[i, j + 1] + tx * ty * grid[i + 1, j + 1])
 
 
-@njit
+@njit_inline
 def bilinear_grad(grid, i, j, tx, ty, cell):
     """(dh/dx, dh/dy) of the bilinear surface."""
     gx = ((1.0 - ty) * (grid[i + 1, j] - grid[i, j]) + ty * (grid[i + 1, j + 1] - grid[i, j + 1])) / cell
@@ -42,7 +42,7 @@ def bilinear_grad(grid, i, j, tx, ty, cell):
     return gx, gy
 
 
-@njit
+@njit_inline
 def soil_pressure(delta, rut, n, keq, ku, rigid):
     """Normal pressure [Pa], its derivative dp/d(delta) [Pa/m] and whether the soil yields.
 
@@ -66,7 +66,7 @@ def soil_pressure(delta, rut, n, keq, ku, rigid):
     return p_reload, ku, False
 
 
-@njit
+@njit_inline
 def soil_row(table, k, b):
     """(n, keq, ku, rigid, c, tan_phi, K, damping) of soil k for track width b."""
     n = table[k, SOIL_N]
@@ -75,13 +75,13 @@ def soil_row(table, k, b):
             table[k, SOIL_TANPHI], table[k, SOIL_K], table[k, SOIL_DAMP])
 
 
-@njit
+@njit_inline
 def janosi_hanamoto(p, j_mag, c, tan_phi, K):
     """Shear stress magnitude [Pa] at pressure p and shear displacement magnitude j_mag."""
     return (c + p * tan_phi) * (1.0 - math.exp(-j_mag / K))
 
 
-@njit
+@njit_inline
 def nearest_soil(soil_index, i, j, tx, ty):
     ii = i + 1 if tx >= 0.5 else i
     jj = j + 1 if ty >= 0.5 else j

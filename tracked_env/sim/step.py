@@ -23,10 +23,12 @@ import numpy as np
 
 from tracked_env.params import P_OFF
 from tracked_env.sim import layout as L
-from tracked_env.sim.jit import njit, njit_parallel
+from tracked_env.sim.jit import njit, njit_inline, njit_parallel
 from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_soil,
                                   soil_pressure, soil_row)
-from tracked_env.sim.track import span_newton
+from tracked_env.sim.track import (COH, DAMP, DDU, DLT, DPREV, GNX, GNY, GNZ, HF, HR, KEQ, KSH, KU,
+                                   NEXP, NXR, NZR, PR, RIG, RUT, SOIL, TANPHI, WF, WR, WT, YLD,
+                                   span_newton)
 
 GRAVITY = 9.81
 
@@ -72,13 +74,76 @@ P_ET = P_OFF["eng_t"]
 P_GEAR = P_OFF["gear"]
 P_ETA = P_OFF["eta"]
 P_SEAT = P_OFF["seat"]
+P_GZ = P_OFF["ground_z"]
 
 N_NODES = L.N_NODES
 V_LIMIT = 100.0      # |v| [m/s] beyond which a vehicle counts as diverged
 W_LIMIT = 50.0       # |omega| [rad/s]
 
+# work vector layout (one preallocated float64 buffer per vehicle call: no allocation in the substep)
+W_R = 0
+W_CX = 9
+W_CZ = 19
+W_DX = 29
+W_DZ = 39
+W_DDX = 49
+W_DDZ = 59
+W_Q = 69
+W_FW = 79
+W_RUN_Z = 109
+W_FH = 119
+W_TH = 122
+W_NX_OLD = 125
+W_NZ_OLD = 151
+W_TRIB = 177
+W_PR = 203
+W_DLT = 229
+W_SOILK = 255
+W_TMP3 = 281
+W_U4 = 284
+W_D0 = 288
+W_DDU = 292
+W_RUT4 = 296
+W_N4 = 300
+W_KEQ4 = 304
+W_KU4 = 308
+W_RIG4 = 312
+W_DAMP4 = 316
+W_DPREV4 = 320
+W_P4 = 324
+W_SINK_TOT = 328
+W_WSUM = 330
+W_SINK_MAX = 332
+W_BELT_FORCE = 334
+W_V_BELT = 336
+W_DS_SP = 338
+W_MX = 342
+W_MZ = 346
+W_WDOT = 350
+W_M = 352
+W_RHS = 388
+W_PM = 394
+W_SK = 403
+W_SP = 412
+W_UV = 421
+W_FB = 424
+W_BB = 427
+W_WR = 430
+W_WU = 460
+W_WB = 490
+W_WG = 520
+W_WL = 530
+W_QDD = 540
+W_SCR = 550
+W_SINK_W = 574
+W_ND = 576
+N_ND_ROWS = 27
+N_WORK = W_ND + N_ND_ROWS * N_NODES
+# rows of the per-node block ND[row, node]
+V_UNLOAD = 0.05     # [m/s] hull speed above which the downstream half of a node unloads fully
 
-@njit
+
+@njit_inline
 def quat_to_rot(q, R):
     w, x, y, z = q[0], q[1], q[2], q[3]
     R[0, 0] = 1 - 2 * (y * y + z * z)
@@ -92,7 +157,7 @@ def quat_to_rot(q, R):
     R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit
+@njit_inline
 def interp_ext(p, off_x, off_y, n, x):
     """Piecewise-linear table lookup in p[off_x:off_x+n] -> p[off_y:...], extrapolating the last segment."""
     if x <= p[off_x]:
@@ -140,14 +205,14 @@ def solve6(A, b):
         b[c] = s / A[c, c]
 
 
-@njit
+@njit_inline
 def _to_world(R, pos, X, Y, Z, out3):
     out3[0] = pos[0] + R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z
     out3[1] = pos[1] + R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z
     out3[2] = pos[2] + R[2, 0] * X + R[2, 1] * Y + R[2, 2] * Z
 
 
-@njit
+@njit_inline
 def _add_hull_force(Fh, Th, R, rx, ry, rz, fx, fy, fz):
     """Add a world force (fx, fy, fz) acting at the body point r to the hull force (world) and torque (body)."""
     Fh[0] += fx
@@ -161,7 +226,7 @@ def _add_hull_force(Fh, Th, R, rx, ry, rz, fx, fy, fz):
     Th[2] += rx * by - ry * bx
 
 
-@njit
+@njit_inline
 def _write_rut(rut, pmax, gv, x, y, eyx, eyy, half_width, delta, p):
     """Multi-pass update across the track width: the rut deepens to delta (never rises), the pressure record
     to p."""
@@ -182,10 +247,54 @@ def _write_rut(rut, pmax, gv, x, y, eyx, eyy, half_width, delta, p):
 
 
 @njit
-def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pmax, out, n_newton):
-    """Advance one vehicle by dt.  Returns the status bits (0: fine)."""
+def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pmax, out, n_newton, wk):
+    """Advance one vehicle by dt.  ``wk``: work buffer (N_WORK,).  Returns the status bits (0: fine)."""
     status = 0
-    R = np.empty((3, 3))
+    # zero the accumulators of the work buffer, then name its parts
+    for a in range(N_WORK):
+        wk[a] = 0.0
+    R = wk[W_R:W_R + 9].reshape((3, 3))
+    cx = wk[W_CX:W_CX + 10]
+    cz = wk[W_CZ:W_CZ + 10]
+    dX = wk[W_DX:W_DX + 10]
+    dZ = wk[W_DZ:W_DZ + 10]
+    ddX = wk[W_DDX:W_DDX + 10]
+    ddZ = wk[W_DDZ:W_DDZ + 10]
+    Q = wk[W_Q:W_Q + 10]
+    Fw = wk[W_FW:W_FW + 30].reshape((10, 3))
+    run_z = wk[W_RUN_Z:W_RUN_Z + 10]
+    Fh = wk[W_FH:W_FH + 3]
+    Th = wk[W_TH:W_TH + 3]
+    tmp3 = wk[W_TMP3:W_TMP3 + 3]
+    u4 = wk[W_U4:W_U4 + 4]
+    sink_tot = wk[W_SINK_TOT:W_SINK_TOT + 2]
+    wsum = wk[W_WSUM:W_WSUM + 2]
+    sink_w = wk[W_SINK_W:W_SINK_W + 2]
+    sink_max = wk[W_SINK_MAX:W_SINK_MAX + 2]
+    belt_force = wk[W_BELT_FORCE:W_BELT_FORCE + 2]
+    v_belt = wk[W_V_BELT:W_V_BELT + 2]
+    ds_sp = wk[W_DS_SP:W_DS_SP + 4]
+    mX = wk[W_MX:W_MX + 4]
+    mZ = wk[W_MZ:W_MZ + 4]
+    wdot = wk[W_WDOT:W_WDOT + 2]
+    M = wk[W_M:W_M + 36].reshape((6, 6))
+    rhs = wk[W_RHS:W_RHS + 6]
+    Pm = wk[W_PM:W_PM + 9].reshape((3, 3))
+    Sk = wk[W_SK:W_SK + 9].reshape((3, 3))
+    SP = wk[W_SP:W_SP + 9].reshape((3, 3))
+    uv = wk[W_UV:W_UV + 3]
+    fb = wk[W_FB:W_FB + 3]
+    bb = wk[W_BB:W_BB + 3]
+    wr = wk[W_WR:W_WR + 30].reshape((10, 3))
+    wu = wk[W_WU:W_WU + 30].reshape((10, 3))
+    wb = wk[W_WB:W_WB + 30].reshape((10, 3))
+    wg = wk[W_WG:W_WG + 10]
+    wl = wk[W_WL:W_WL + 10]
+    qdd = wk[W_QDD:W_QDD + 10]
+    scr = wk[W_SCR:W_SCR + 24]
+    ND = wk[W_ND:W_ND + N_ND_ROWS * N_NODES].reshape((N_ND_ROWS, N_NODES))
+    NX = ND[NXR]
+    NZ = ND[NZR]
     quat_to_rot(st[L.S_QUAT:L.S_QUAT + 4], R)
     pos = st[L.S_POS:L.S_POS + 3]
     vel = st[L.S_VEL:L.S_VEL + 3]
@@ -208,15 +317,6 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
     eyhy = eyw1 / eyn if eyn > 1e-9 else 1.0
 
     # ---- wheel kinematics (hull frame x, z) -----------------------------------------------------
-    cx = np.empty(10)
-    cz = np.empty(10)
-    dX = np.empty(10)
-    dZ = np.empty(10)
-    ddX = np.empty(10)
-    ddZ = np.empty(10)
-    Q = np.zeros(10)
-    Fw = np.zeros((10, 3))   # world forces on wheels (track + gravity)
-    run_z = np.zeros(10)     # vertical pull of the front / top run on wheels 0 and 4
     stop_force = 0.0
     act_power = 0.0
     for s in range(2):
@@ -302,56 +402,32 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
             Fw[k, 2] -= m * GRAVITY
 
     # ---- hull loads ---------------------------------------------------------------------------------
-    Fh = np.zeros(3)
-    Th = np.zeros(3)
     Fh[2] -= prm[P_MH] * GRAVITY
 
     # ---- track, per side ----------------------------------------------------------------------------
-    NX = np.empty(N_NODES)
-    NZ = np.empty(N_NODES)
-    trib = np.empty(N_NODES)
-    pr = np.zeros(N_NODES)
-    dlt = np.zeros(N_NODES)
-    soilk = np.zeros(N_NODES, dtype=np.int64)
-    tmp3 = np.empty(3)
-    # span work arrays
-    u4 = np.empty(4)
-    d0 = np.empty(4)
-    ddu = np.empty(4)
-    rut4 = np.empty(4)
-    n4 = np.empty(4)
-    keq4 = np.empty(4)
-    ku4 = np.empty(4)
-    rig4 = np.zeros(4, dtype=np.bool_)
-    damp4 = np.empty(4)
-    dprev4 = np.empty(4)
-    p4 = np.empty(4)
-    sink_tot = np.zeros(2)
-    wsum = np.zeros(2)
-    sink_max = np.zeros(2)
-    belt_force = np.zeros(2)   # sum of ground shear along the belt direction (per side)
-    v_belt = np.empty(2)
     for s in range(2):
         v_belt[s] = st[L.S_SPW + s] * rs
+    # forward speed of the hull over the ground: which half of each node's track is downstream (unloading)
+    vfw = vel[0] * hx + vel[1] * hy
+    beta = abs(vfw) / V_UNLOAD
+    if beta > 1.0:
+        beta = 1.0
     for s in range(2):
         ys = half_gauge if s == 0 else -half_gauge
         base = s * 5
-        # nodes: front run (straight) then 4 spans with catenary offsets
+        # -- A: node positions with the offsets of the last step; half lengths of each node's track ------
         Sx = sx
         Sz = sz - rs
         vx0 = cx[base]
         vz0 = cz[base] - prm[P_WR]
+        ds_front = math.sqrt((vx0 - Sx) ** 2 + (vz0 - Sz) ** 2) / 5.0
         for i in range(6):
             f = i / 5.0
             NX[i] = Sx + f * (vx0 - Sx)
             NZ[i] = Sz + f * (vz0 - Sz)
-        ds_front = math.sqrt((vx0 - Sx) ** 2 + (vz0 - Sz) ** 2) / 5.0
-        for i in range(6):
-            trib[i] = ds_front if (0 < i < 5) else 0.5 * ds_front
+            ND[HF, i] = 0.5 * ds_front if i > 0 else 0.0
+            ND[HR, i] = 0.5 * ds_front if i < 5 else 0.0
         length = 5.0 * ds_front
-        ds_sp = np.empty(4)
-        mX = np.empty(4)
-        mZ = np.empty(4)
         for k in range(4):
             ax = cx[base + k]
             az = cz[base + k] - prm[P_WR + k]
@@ -372,95 +448,134 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
                 uo = st[L.S_U + s * 16 + k * 4 + i - 1] if (0 < i < 5) else 0.0
                 NX[nidx] = ax + i * ds * tX + uo * mX[k]
                 NZ[nidx] = az + i * ds * tZ + uo * mZ[k]
-            trib[5 + 5 * k] += 0.5 * ds
-            for i in range(1, 5):
-                trib[5 + 5 * k + i] = ds
-            trib[10 + 5 * k] = 0.5 * ds
-        # loop length -> tension (before this step's catenary update: explicit)
-        for k in range(4):
-            for i in range(5):
-                a = 5 + 5 * k + i
-                length += math.sqrt((NX[a + 1] - NX[a]) ** 2 + (NZ[a + 1] - NZ[a]) ** 2)
+                if i > 0:
+                    ND[HF, nidx] = 0.5 * ds
+                if i < 5:
+                    ND[HR, nidx] = 0.5 * ds
+        # the wrap round the rear wheel: arc nodes at 30 and 60 deg behind its lowest point
+        c5x = cx[base + 4]
+        c5z = cz[base + 4]
+        r5 = prm[P_WR + 4]
+        arc = r5 * math.pi / 6.0
+        ND[HR, 25] = 0.5 * arc
+        for i in range(2):
+            ang = (i + 1) * math.pi / 6.0
+            NX[26 + i] = c5x - r5 * math.sin(ang)
+            NZ[26 + i] = c5z - r5 * math.cos(ang)
+            ND[HF, 26 + i] = 0.5 * arc
+            ND[HR, 26 + i] = 0.5 * arc
+        # -- B: loop length -> tension (explicit: from the last step's line) ----------------------------
+        for a in range(5, 25):
+            length += math.sqrt((NX[a + 1] - NX[a]) ** 2 + (NZ[a + 1] - NZ[a]) ** 2)
         length += math.sqrt((sx - cx[base + 4]) ** 2 + (sz - cz[base + 4]) ** 2)
         stretch = length - prm[P_LFREE]
         T = prm[P_KTR] * stretch if stretch > 0.0 else 0.0
         out[L.O_TENSION + s] = T
         Tn = T if T > 100.0 else 100.0   # the catenary needs some tension to be well posed
-
-        # ---- soil at the span interior nodes: warm-started Newton -------------------------------------
-        for k in range(4):
-            mwx = R[0, 0] * mX[k] + R[0, 2] * mZ[k]
-            mwy = R[1, 0] * mX[k] + R[1, 2] * mZ[k]
-            mwz = R[2, 0] * mX[k] + R[2, 2] * mZ[k]
-            for i in range(4):
-                nidx = 6 + 5 * k + i
-                u4[i] = st[L.S_U + s * 16 + k * 4 + i]
-                _to_world(R, pos, NX[nidx], ys, NZ[nidx], tmp3)
-                gi, gj, tx, ty = grid_cell(gv, tmp3[0], tmp3[1])
-                dprev4[i] = st[L.S_DPREV + s * N_NODES + nidx]
-                if gi < 0:
-                    status |= L.STATUS_OFF_MAP
-                    d0[i] = -1.0
-                    ddu[i] = -1.0
-                    rut4[i] = 0.0
-                    n4[i] = 1.0
-                    keq4[i] = 0.0
-                    ku4[i] = 0.0
-                    rig4[i] = True
-                    damp4[i] = 0.0
-                    soilk[nidx] = -1
-                    continue
-                h = bilinear(elev, gi, gj, tx, ty)
+        # -- C: terrain and soil at every node -------------------------------------------------------
+        for nidx in range(N_NODES):
+            _to_world(R, pos, NX[nidx], ys, NZ[nidx], tmp3)
+            gi, gj, tx, ty = grid_cell(gv, tmp3[0], tmp3[1])
+            ND[DPREV, nidx] = st[L.S_DPREV + s * N_NODES + nidx]
+            if gi < 0:
+                status |= L.STATUS_OFF_MAP
+                ND[SOIL, nidx] = -1.0
+                ND[DLT, nidx] = -1.0
+                ND[DDU, nidx] = -1.0
+                ND[PR, nidx] = 0.0
+                ND[YLD, nidx] = 0.0
+                ND[RUT, nidx] = 0.0
+                ND[NEXP, nidx] = 1.0
+                ND[KEQ, nidx] = 0.0
+                ND[KU, nidx] = 1.0
+                ND[RIG, nidx] = 1.0
+                ND[DAMP, nidx] = 0.0
+                ND[COH, nidx] = 0.0
+                ND[TANPHI, nidx] = 0.0
+                ND[KSH, nidx] = 1.0
+                continue
+            h = bilinear(elev, gi, gj, tx, ty)
+            sk = nearest_soil(soil_index, gi, gj, tx, ty)
+            n_, keq_, ku_, rig_, c_, tp_, K_, dm_ = soil_row(soil_table, sk, b)
+            d = h - tmp3[2]
+            rr = 0.0 if rig_ else bilinear(rut, gi, gj, tx, ty)
+            ND[SOIL, nidx] = sk
+            ND[DLT, nidx] = d
+            ND[RUT, nidx] = rr
+            ND[NEXP, nidx] = n_
+            ND[KEQ, nidx] = keq_
+            ND[KU, nidx] = keq_ if rig_ else ku_
+            ND[RIG, nidx] = 1.0 if rig_ else 0.0
+            ND[DAMP, nidx] = dm_
+            ND[COH, nidx] = c_
+            ND[TANPHI, nidx] = tp_
+            ND[KSH, nidx] = K_
+            if rig_:
                 gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
-                sk = nearest_soil(soil_index, gi, gj, tx, ty)
-                soilk[nidx] = sk
-                n_, keq_, ku_, rig_, c_, tp_, K_, dm_ = soil_row(soil_table, sk, b)
-                d0[i] = h - tmp3[2]
-                ddu[i] = gx * mwx + gy * mwy - mwz
-                rut4[i] = 0.0 if rig_ else bilinear(rut, gi, gj, tx, ty)
-                n4[i] = n_
-                keq4[i] = keq_
-                ku4[i] = ku_
-                rig4[i] = rig_
-                damp4[i] = dm_
-            span_newton(u4, Tn, ds_sp[k], b, d0, ddu, rut4, n4, keq4, ku4, rig4, damp4, dprev4, dt,
-                        n_newton, p4)
+                gn = math.sqrt(gx * gx + gy * gy + 1.0)
+                ND[GNX, nidx] = -gx / gn
+                ND[GNY, nidx] = -gy / gn
+                ND[GNZ, nidx] = 1.0 / gn
+            interior = 5 < nidx < 25 and (nidx % 5) != 0
+            if interior:
+                k = (nidx - 5) // 5
+                if not rig_:
+                    gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
+                mwx = R[0, 0] * mX[k] + R[0, 2] * mZ[k]
+                mwy = R[1, 0] * mX[k] + R[1, 2] * mZ[k]
+                mwz = R[2, 0] * mX[k] + R[2, 2] * mZ[k]
+                ND[DDU, nidx] = gx * mwx + gy * mwy - mwz
+            p, dpd, yl = soil_pressure(d, rr, n_, keq_, ku_, rig_)
+            if p > 0.0:
+                p += dm_ * (d - ND[DPREV, nidx]) / dt
+                if p < 0.0:
+                    p = 0.0
+            ND[PR, nidx] = p
+            ND[YLD, nidx] = 1.0 if yl else 0.0
+        # -- D: which part of each node's track carries pressure ----------------------------------------
+        # In motion the soil just behind a node (downstream) was compacted to that node's depth less the
+        # elastic p/k_u; where the track rises downstream it unloads along the stiff reload line, so only the
+        # first p/k_u of rise carries pressure.  w = mean pressure of that half / node pressure.  At rest
+        # (beta = 0) both halves carry the node's pressure.
+        for nidx in range(N_NODES):
+            ND[WF, nidx] = 1.0
+            ND[WR, nidx] = 1.0
+            p = ND[PR, nidx]
+            if p <= 0.0 or ND[RIG, nidx] > 0.5 or beta <= 0.0:
+                continue
+            if vfw >= 0.0:
+                if nidx == N_NODES - 1:
+                    continue
+                D = 0.5 * (ND[DLT, nidx] - ND[DLT, nidx + 1])
+            else:
+                if nidx == 0:
+                    continue
+                D = 0.5 * (ND[DLT, nidx] - ND[DLT, nidx - 1])
+            if D <= 0.0:
+                continue
+            e = p / ND[KU, nidx]
+            wm = 1.0 - D / (2.0 * e) if D <= e else e / (2.0 * D)
+            w = (1.0 - beta) + beta * wm
+            if vfw >= 0.0:
+                ND[WR, nidx] = w
+            else:
+                ND[WF, nidx] = w
+        # -- E: catenary spans: Newton on the interior offsets, warm-started -----------------------------
+        for k in range(4):
+            o = 6 + 5 * k
             for i in range(4):
-                nidx = 6 + 5 * k + i
+                u4[i] = st[L.S_U + s * 16 + k * 4 + i]
+                ND[WT, o + i] = 0.5 * (ND[WF, o + i] + ND[WR, o + i])
+            span_newton(u4, Tn, ds_sp[k], b, ND, o, dt, n_newton, scr)
+            for i in range(4):
+                nidx = o + i
                 du = u4[i] - st[L.S_U + s * 16 + k * 4 + i]
                 st[L.S_U + s * 16 + k * 4 + i] = u4[i]
                 NX[nidx] += du * mX[k]
                 NZ[nidx] += du * mZ[k]
-                pr[nidx] = p4[i]
-                dlt[nidx] = d0[i] + ddu[i] * du
+                ND[DLT, nidx] += ND[DDU, nidx] * du
 
-        # ---- the other nodes (front run and wheel vertices) ------------------------------------------
-        for nidx in range(N_NODES):
-            if nidx > 5 and (nidx % 5) != 0:
-                continue
-            _to_world(R, pos, NX[nidx], ys, NZ[nidx], tmp3)
-            gi, gj, tx, ty = grid_cell(gv, tmp3[0], tmp3[1])
-            if gi < 0:
-                status |= L.STATUS_OFF_MAP
-                soilk[nidx] = -1
-                pr[nidx] = 0.0
-                dlt[nidx] = -1.0
-                continue
-            h = bilinear(elev, gi, gj, tx, ty)
-            sk = nearest_soil(soil_index, gi, gj, tx, ty)
-            soilk[nidx] = sk
-            n_, keq_, ku_, rig_, c_, tp_, K_, dm_ = soil_row(soil_table, sk, b)
-            d = h - tmp3[2]
-            rr = 0.0 if rig_ else bilinear(rut, gi, gj, tx, ty)
-            p, dpd, yl = soil_pressure(d, rr, n_, keq_, ku_, rig_)
-            if p > 0.0:
-                p += dm_ * (d - st[L.S_DPREV + s * N_NODES + nidx]) / dt
-                if p < 0.0:
-                    p = 0.0
-            pr[nidx] = p
-            dlt[nidx] = d
-
-        # ---- forces at the nodes ---------------------------------------------------------------------
+        # -- F: forces at the nodes ---------------------------------------------------------------------
         jbase = L.S_J + s * N_NODES * 2
         order_fwd = v_belt[s] >= 0.0
         vb = v_belt[s]
@@ -469,69 +584,63 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
         engaged = False
         for step_i in range(N_NODES):
             nidx = step_i if order_fwd else N_NODES - 1 - step_i
-            # local tangent (front -> rear) and normal (up) in the hull x-z plane
-            ia = nidx - 1 if nidx > 0 else 0
-            ib = nidx + 1 if nidx < N_NODES - 1 else N_NODES - 1
-            tX = NX[ib] - NX[ia]
-            tZ = NZ[ib] - NZ[ia]
-            tl = math.sqrt(tX * tX + tZ * tZ)
-            tX /= tl
-            tZ /= tl
-            if nidx >= 5 and nidx % 5 == 0:
-                # at a wheel's lowest point the track is tangent to the wheel: along the hull x axis
-                tX = -1.0
-                tZ = 0.0
-            nX = tZ
-            nZ = -tX
-            if nZ < 0.0:
-                nX = -nX
-                nZ = -nZ
-            _to_world(R, pos, NX[nidx], ys, NZ[nidx], tmp3)
-            st[L.S_DPREV + s * N_NODES + nidx] = dlt[nidx]
-            p = pr[nidx]
-            A = b * trib[nidx]
-            j0 = st[jbase + 2 * nidx]
-            j1 = st[jbase + 2 * nidx + 1]
-            if soilk[nidx] < 0 or (p <= 0.0 and not engaged):
+            st[L.S_DPREV + s * N_NODES + nidx] = ND[DLT, nidx]
+            p = ND[PR, nidx]
+            soil_k = ND[SOIL, nidx]
+            if soil_k < 0.0 or (p <= 0.0 and not engaged):
                 # ahead of the first contact (or off the map) the belt carries no shear displacement
                 st[jbase + 2 * nidx] = 0.0
                 st[jbase + 2 * nidx + 1] = 0.0
                 continue
             engaged = True
-            sk = soilk[nidx]
-            n_, keq_, ku_, rig_, c_, tp_, K_, dm_ = soil_row(soil_table, sk, b)
-            # multi-pass: does the soil yield at this node?
-            if not rig_ and p > 0.0:
-                gi, gj, tx, ty = grid_cell(gv, tmp3[0], tmp3[1])
-                rr = bilinear(rut, gi, gj, tx, ty)
-                pv, dpv, yl = soil_pressure(dlt[nidx], rr, n_, keq_, ku_, rig_)
-                if yl:
-                    # plastic sinkage = total sinkage less the elastic part of the stiff reload line (SCM's
-                    # rule); the surface springs back by p/k_u only (<= 2 mm at the stiffness used here)
-                    zp = dlt[nidx] - pv / ku_
-                    _write_rut(rut, pmax, gv, tmp3[0], tmp3[1], eyhx, eyhy, 0.5 * b, zp, pv)
-            # sinkage statistics
-            if p > 0.0:
-                sink_tot[s] += dlt[nidx] * trib[nidx]
-                wsum[s] += trib[nidx]
-                if dlt[nidx] > sink_max[s]:
-                    sink_max[s] = dlt[nidx]
-            # world tangent, normal, lateral
+            rig_ = ND[RIG, nidx] > 0.5
+            # half-segment normals (hull x-z) and the pressure-bearing lengths
+            ia = nidx - 1 if nidx > 0 else 0
+            ib = nidx + 1 if nidx < N_NODES - 1 else N_NODES - 1
+            lf = ND[WF, nidx] * ND[HF, nidx]
+            lr = ND[WR, nidx] * ND[HR, nidx]
+            fX = 0.0
+            fZ = 0.0
+            if ia < nidx:
+                sX = NX[nidx] - NX[ia]
+                sZ = NZ[nidx] - NZ[ia]
+                sl = math.sqrt(sX * sX + sZ * sZ)
+                fX += lf * sZ / sl
+                fZ += -lf * sX / sl
+            if ib > nidx:
+                sX = NX[ib] - NX[nidx]
+                sZ = NZ[ib] - NZ[nidx]
+                sl = math.sqrt(sX * sX + sZ * sZ)
+                fX += lr * sZ / sl
+                fZ += -lr * sX / sl
+            if fZ < 0.0:
+                fX = -fX
+                fZ = -fZ
+            area = b * (lf + lr)
+            # belt tangent at the node (front -> rear)
+            tX = NX[ib] - NX[ia]
+            tZ = NZ[ib] - NZ[ia]
+            tl = math.sqrt(tX * tX + tZ * tZ)
+            tX /= tl
+            tZ /= tl
             twx = R[0, 0] * tX + R[0, 2] * tZ
             twy = R[1, 0] * tX + R[1, 2] * tZ
             twz = R[2, 0] * tX + R[2, 2] * tZ
-            nwx = R[0, 0] * nX + R[0, 2] * nZ
-            nwy = R[1, 0] * nX + R[1, 2] * nZ
-            nwz = R[2, 0] * nX + R[2, 2] * nZ
-            if rig_:
-                # a rigid surface pushes along its own normal (Bekker/Wong's track-normal pressure is for
-                # soil that deforms under the track)
-                gi, gj, tx, ty = grid_cell(gv, tmp3[0], tmp3[1])
-                gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
-                gn = math.sqrt(gx * gx + gy * gy + 1.0)
-                nwx = -gx / gn
-                nwy = -gy / gn
-                nwz = 1.0 / gn
+            if p > 0.0:
+                # multi-pass: plastic sinkage = total less the elastic part of the reload line (SCM's rule);
+                # the surface springs back by p/k_u only (<= 2 mm at the stiffness used here)
+                if ND[YLD, nidx] > 0.5:
+                    _to_world(R, pos, NX[nidx], ys, NZ[nidx], tmp3)
+                    zp = ND[DLT, nidx] - p / ND[KU, nidx]
+                    _write_rut(rut, pmax, gv, tmp3[0], tmp3[1], eyhx, eyhy, 0.5 * b, zp, p)
+                w_len = lf + lr
+                wsum[s] += w_len
+                if 5 <= nidx <= 25:
+                    # mean sinkage over the bottom run, first to last road wheel (Bekker's plate length)
+                    sink_tot[s] += ND[DLT, nidx] * w_len
+                    sink_w[s] += w_len
+                if ND[DLT, nidx] > sink_max[s]:
+                    sink_max[s] = ND[DLT, nidx]
             # slip velocity of the belt at the node: hull point velocity + belt speed along the tangent
             rx = NX[nidx]
             rz = NZ[nidx]
@@ -545,27 +654,31 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
             sl_lat = vpx * R[0, 1] + vpy * R[1, 1] + vpz * R[2, 1]
             # shear displacement: implicit upwind transport along the belt, dj/dt + v_b dj/ds = slip
             up = nidx - 1 if order_fwd else nidx + 1
+            j0 = st[jbase + 2 * nidx]
+            j1 = st[jbase + 2 * nidx + 1]
             if 0 <= up < N_NODES:
                 jl_up = st[jbase + 2 * up]
                 jt_up = st[jbase + 2 * up + 1]
-                dsu = math.sqrt((NX[nidx] - NX[up]) ** 2 + (NZ[nidx] - NZ[up]) ** 2)
+                dsu = ND[HF, nidx] + ND[HR, up] if order_fwd else ND[HR, nidx] + ND[HF, up]
             else:
                 jl_up = 0.0
                 jt_up = 0.0
-                dsu = trib[nidx]
+                dsu = 0.0
             cfl = abs(vb) * dt / dsu if dsu > 1e-9 else 0.0
             j0 = (j0 + dt * sl_long + cfl * jl_up) / (1.0 + cfl)
             j1 = (j1 + dt * sl_lat + cfl * jt_up) / (1.0 + cfl)
             st[jbase + 2 * nidx] = j0
             st[jbase + 2 * nidx + 1] = j1
+            if p <= 0.0:
+                continue
             jm = math.sqrt(j0 * j0 + j1 * j1)
             fsx = 0.0
             fsy = 0.0
             fsz = 0.0
-            if jm > 1e-12 and p > 0.0:
-                tau = janosi_hanamoto(p, jm, c_, tp_, K_)
-                fl = -tau * A * j0 / jm
-                ft = -tau * A * j1 / jm
+            if jm > 1e-12:
+                tau = janosi_hanamoto(p, jm, ND[COH, nidx], ND[TANPHI, nidx], ND[KSH, nidx])
+                fl = -tau * area * j0 / jm
+                ft = -tau * area * j1 / jm
                 fsx = fl * twx + ft * R[0, 1]
                 fsy = fl * twy + ft * R[1, 1]
                 fsz = fl * twz + ft * R[2, 1]
@@ -573,10 +686,16 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
                 out[L.O_THRUST + s] += fsx * hx + fsy * hy
             # shear goes to the hull at the node
             _add_hull_force(Fh, Th, R, rx, ys, rz, fsx, fsy, fsz)
-            # normal force
-            fnx = p * A * nwx
-            fny = p * A * nwy
-            fnz = p * A * nwz
+            # normal force: on soil normal to the track (Bekker/Wong), on a rigid surface along its normal
+            if rig_:
+                pa = p * area
+                fnx = pa * ND[GNX, nidx]
+                fny = pa * ND[GNY, nidx]
+                fnz = pa * ND[GNZ, nidx]
+            else:
+                fnx = p * b * (R[0, 0] * fX + R[0, 2] * fZ)
+                fny = p * b * (R[1, 0] * fX + R[1, 2] * fZ)
+                fnz = p * b * (R[2, 0] * fX + R[2, 2] * fZ)
             out[L.O_NDRAG + s] -= fnx * hx + fny * hy
             out[L.O_GF] += fnx + fsx
             out[L.O_GF + 1] += fny + fsy
@@ -586,6 +705,11 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
                 Fw[base + w, 0] += fnx
                 Fw[base + w, 1] += fny
                 Fw[base + w, 2] += fnz
+            elif nidx > 25:
+                # on the rear wheel's wrap: the pressure passes through the wheel's axle
+                Fw[base + 4, 0] += fnx
+                Fw[base + 4, 1] += fny
+                Fw[base + 4, 2] += fnz
             elif nidx < 5:
                 # straight front run: lever rule between the sprocket (hull) and the first wheel
                 f = nidx / 5.0
@@ -653,8 +777,8 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
         ez_ = T * (e1z / l1 + e2z / l2)
         _add_hull_force(Fh, Th, R, sx, ys, sz, R[0, 0] * ex_ + R[0, 2] * ez_, R[1, 0] * ex_ + R[1, 2] * ez_,
                         R[2, 0] * ex_ + R[2, 2] * ez_)
-        if wsum[s] > 0.0:
-            out[L.O_SINK + s] = sink_tot[s] / wsum[s]
+        if sink_w[s] > 0.0:
+            out[L.O_SINK + s] = sink_tot[s] / sink_w[s]
         out[L.O_SINKMAX + s] = sink_max[s]
         out[L.O_CLEN + s] = wsum[s]
 
@@ -666,7 +790,6 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
     # ---- drive ---------------------------------------------------------------------------------------
     mode = int(cmd[L.C_MODE])
     jb = prm[P_JB]
-    wdot = np.zeros(2)
     for s in range(2):
         ys = half_gauge if s == 0 else -half_gauge
         w_s = st[L.S_SPW + s]
@@ -718,14 +841,13 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
         st[L.S_HOLD] += err * dt
         fh = -mtot * (20.0 * err + 100.0 * st[L.S_HOLD])
         out[L.O_HOLDF] = fh
-        Fh[0] += fh * hx
-        Fh[1] += fh * hy
+        # the dynamometer pulls at the ground line under the CG (no pitch couple with the thrust, as the
+        # uniform-load theories it is compared with assume)
+        _add_hull_force(Fh, Th, R, 0.0, 0.0, prm[P_GZ], fh * hx, fh * hy, 0.0)
         # hold heading and roll: the dynamometer also keeps the vehicle straight
         Th[2] -= 20.0 * prm[P_IN + 2] * om[2]
 
     # ---- coupled hull + wheel accelerations (Schur complement onto the hull) -----------------------
-    M = np.zeros((6, 6))
-    rhs = np.zeros(6)
     mh = prm[P_MH]
     for a in range(3):
         M[a, a] = mh
@@ -741,17 +863,6 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
     rhs[3] = Th[0] - (om[1] * Iw2 - om[2] * Iw1)
     rhs[4] = Th[1] - (om[2] * Iw0 - om[0] * Iw2)
     rhs[5] = Th[2] - (om[0] * Iw1 - om[1] * Iw0)
-    Pm = np.empty((3, 3))
-    Sk = np.zeros((3, 3))
-    SP = np.empty((3, 3))
-    uv = np.empty(3)
-    fb = np.empty(3)
-    bb = np.empty(3)
-    wr = np.empty((10, 3))
-    wu = np.empty((10, 3))
-    wb = np.empty((10, 3))
-    wg = np.empty(10)
-    wl = np.empty(10)
     for k in range(10):
         w = k % 5
         ys = half_gauge if k < 5 else -half_gauge
@@ -817,7 +928,6 @@ def vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pma
     solve6(M, rhs)
     Ab0, Ab1, Ab2 = rhs[0], rhs[1], rhs[2]
     al0, al1, al2 = rhs[3], rhs[4], rhs[5]
-    qdd = np.empty(10)
     for k in range(10):
         r0, r1, r2 = wr[k, 0], wr[k, 1], wr[k, 2]
         # w = A + alpha x r + b
@@ -910,7 +1020,7 @@ def _clear_out(out):
 
 
 @njit
-def _run_one(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, rut, pmax, out, n_newton, backup):
+def _run_one(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, rut, pmax, out, n_newton, backup, wk):
     status = int(out[L.O_STATUS])
     for _ in range(n_sub):
         if status & L.STATUS_DIVERGED:
@@ -920,7 +1030,7 @@ def _run_one(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, rut, pma
         keep = status
         _clear_out(out)
         status = keep | vehicle_substep(prm, st, cmd, dt, elev, soil_index, soil_table, gv, rut, pmax, out,
-                                        n_newton)
+                                        n_newton, wk)
         if status & L.STATUS_DIVERGED:
             # keep the last finite state: the caller sees the flag, never a NaN
             for a in range(L.N_STATE):
@@ -941,8 +1051,9 @@ def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_table, gv, 
     n = state.shape[0]
     for e in numba.prange(n):
         backup = np.empty(L.N_STATE)
+        wk = np.empty(N_WORK)
         _run_one(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_table, gv, rut[e], pmax[e],
-                 out[e], n_newton, backup)
+                 out[e], n_newton, backup, wk)
 
 
 @njit
@@ -950,6 +1061,7 @@ def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_table, gv,
     """The same as ``step_batch`` on one thread (a batch of one pays no thread-pool overhead)."""
     n = state.shape[0]
     backup = np.empty(L.N_STATE)
+    wk = np.empty(N_WORK)
     for e in range(n):
         _run_one(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_table, gv, rut[e], pmax[e],
-                 out[e], n_newton, backup)
+                 out[e], n_newton, backup, wk)

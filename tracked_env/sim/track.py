@@ -20,41 +20,61 @@ from tracked_env.sim.jit import njit
 from tracked_env.sim.soil import soil_pressure
 
 
+# rows of the per-node block ``nodes[row, node]`` the simulator fills for each side (N_NODES nodes)
+(HF, HR, DLT, PR, YLD, SOIL, DDU, RUT, NEXP, KEQ, KU, RIG, DAMP, COH, TANPHI, KSH, DPREV, WF, WR, WT,
+ GNX, GNY, GNZ, NXR, NZR) = range(25)
+N_ROWS = 27
+
+
+def node_block(n_nodes: int = 4) -> np.ndarray:
+    """An empty per-node block (for tests and references): unit weights, no damping, no rut."""
+    nd = np.zeros((N_ROWS, n_nodes))
+    nd[WT] = 1.0
+    nd[NEXP] = 1.0
+    nd[KU] = 1e18
+    return nd
+
+
 @njit
-def span_newton(u, tension, ds, b, delta0, ddelta_du, rut, n, keq, ku, rigid, damping, delta_prev, dt,
-                n_iter, p_out):
+def span_newton(u, tension, ds, b, nodes, o, dt, n_iter, scratch):
     """Newton iterations for the 4 interior offsets of one span, in place.
 
-    ``u`` (4,) offsets [m] (start values in, solution out); ``delta0`` (4,) sinkage at the start offsets;
-    ``ddelta_du`` (4,) d(sinkage)/d(offset) (negative: lifting the line reduces sinkage); per-node soil
-    arrays ``rut, n, keq, ku, rigid, damping``; ``delta_prev`` for the damping rate (dt <= 0: no damping).
-    ``p_out`` (4,) receives the pressures at the returned offsets.  Returns the residual max-norm [N].
+    ``u`` (4,) offsets [m] (start values in, solution out).  ``nodes`` is the per-node block; the span's
+    interior nodes are columns o..o+3, read: DLT (sinkage at the start offsets), DDU (d sinkage / d offset,
+    negative: lifting the line reduces sinkage), RUT, NEXP, KEQ, KU, RIG (1.0 rigid), DAMP, DPREV (sinkage
+    of the previous step, for the damping rate; dt <= 0: no damping), WT (fraction of the node's length that
+    carries pressure); written: PR (pressure at the returned offsets), YLD (1.0 where the soil yields).
+    ``scratch`` (>= 20,) work space.  Returns the residual max-norm [N].
     """
-    u0 = np.empty(4)
+    u0 = scratch[0:4]
     for i in range(4):
         u0[i] = u[i]
     kt = tension / ds
-    r = np.empty(4)
-    dg = np.empty(4)
-    cp = np.empty(4)
-    dp = np.empty(4)
+    r = scratch[4:8]
+    dg = scratch[8:12]
+    cp = scratch[12:16]
+    dp = scratch[16:20]
     res = 0.0
     for it in range(n_iter + 1):
         res = 0.0
         for i in range(4):
-            d = delta0[i] + ddelta_du[i] * (u[i] - u0[i])
-            p, dpdd, _ = soil_pressure(d, rut[i], n[i], keq[i], ku[i], rigid[i])
+            c = o + i
+            d = nodes[DLT, c] + nodes[DDU, c] * (u[i] - u0[i])
+            p, dpdd, yl = soil_pressure(d, nodes[RUT, c], nodes[NEXP, c], nodes[KEQ, c], nodes[KU, c],
+                                        nodes[RIG, c] > 0.5)
             if p > 0.0 and dt > 0.0:
-                p += damping[i] * (d - delta_prev[i]) / dt
-                dpdd += damping[i] / dt
+                p += nodes[DAMP, c] * (d - nodes[DPREV, c]) / dt
+                dpdd += nodes[DAMP, c] / dt
                 if p < 0.0:
                     p = 0.0
                     dpdd = 0.0
-            p_out[i] = p
+            nodes[PR, c] = p
+            nodes[YLD, c] = 1.0 if yl else 0.0
             left = u[i - 1] if i > 0 else 0.0
             right = u[i + 1] if i < 3 else 0.0
-            r[i] = kt * (left - 2.0 * u[i] + right) + b * ds * p
-            dg[i] = -2.0 * kt + b * ds * dpdd * ddelta_du[i]
+            wb = b * ds * nodes[WT, c]
+            r[i] = kt * (left - 2.0 * u[i] + right) + wb * p
+            dg[i] = -2.0 * kt + wb * dpdd * nodes[DDU, c]
             if abs(r[i]) > res:
                 res = abs(r[i])
         if it == n_iter:
@@ -74,9 +94,10 @@ def span_newton(u, tension, ds, b, delta0, ddelta_du, rut, n, keq, ku, rigid, da
             step = dp[i]
             # safeguard for concave soils (n < 1, dp/dz -> inf at z -> 0): a step may lift a node at most
             # 90 % of the way out of the soil, so the iterate never jumps over the contact boundary
-            d = delta0[i] + ddelta_du[i] * (u[i] - u0[i])
-            if d > 0.0 and ddelta_du[i] < 0.0 and step > 0.0:
-                lim = 0.9 * d / (-ddelta_du[i])
+            c = o + i
+            d = nodes[DLT, c] + nodes[DDU, c] * (u[i] - u0[i])
+            if d > 0.0 and nodes[DDU, c] < 0.0 and step > 0.0:
+                lim = 0.9 * d / (-nodes[DDU, c])
                 if step > lim:
                     step = lim
             v = u[i] + step

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from tracked_env.sim.track import span_newton
+from tracked_env.sim.track import DDU, DLT, KEQ, node_block, span_newton
 
 
 def analytic_deflection(T: float, L: float, b: float, k: float, h: float) -> float:
@@ -22,11 +22,11 @@ def analytic_deflection(T: float, L: float, b: float, k: float, h: float) -> flo
 def discrete_deflection(T: float, L: float, b: float, k: float, h: float, n_iter: int = 20) -> float:
     """Maximum offset of the simulator's discretised catenary (6 point forces) for the same case."""
     u = np.zeros(4)
-    delta0 = np.full(4, h)
-    ones = np.ones(4)
-    p = np.zeros(4)
-    span_newton(u, T, L / 5.0, b, delta0, -ones, np.zeros(4), ones, np.full(4, k), np.full(4, 1e18),
-                np.zeros(4, dtype=np.bool_), np.zeros(4), np.zeros(4), 0.0, n_iter, p)
+    nd = node_block(4)
+    nd[DLT] = h
+    nd[DDU] = -1.0
+    nd[KEQ] = k
+    span_newton(u, T, L / 5.0, b, nd, 0, 0.0, n_iter, np.zeros(24))
     # the line is piecewise linear; its deflection at mid-span is the mean of the two middle offsets
     # (x_2 = 2L/5 and x_3 = 3L/5 straddle L/2), its largest node offset is max(u)
     return float(0.5 * (u[1] + u[2]))
