@@ -14,6 +14,6 @@ CACHE = os.environ.get("TRACKED_ENV_NO_CACHE", "0") != "1"
 njit = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True)
 njit_parallel = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, parallel=True)
 
-# small helpers called per contact node: inlined at numba IR level so that passing arrays into them costs no
-# reference counting (measured: without it the substep spent most of its time in NRT incref/decref)
+# small helpers called per contact node: inlined at numba IR level (measured: 8.3 vs 9.5 us per substep on
+# sandy loam, for 17.5 s instead of 14 s of first compilation; the cache makes later starts 0.4 s)
 njit_inline = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, inline="always")
