@@ -33,7 +33,7 @@ def _check_seconds(name: str, v: float, lo: float, hi: float) -> float:
     return float(v)
 
 
-def static_settle(soil: "str | SoilParams", vehicle: VehicleParams | None = None, seconds: float = 3.0,
+def static_settle(soil: "str | SoilParams", vehicle: VehicleParams | None = None, seconds: float = 4.0,
                   dt: float = 1e-3) -> dict:
     """The vehicle lowered onto flat homogeneous soil and left to settle (brakes on: speed driver at 0)."""
     vp = _vehicle(vehicle)
