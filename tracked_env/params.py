@@ -234,22 +234,31 @@ class VehicleParams:
                                    "force limit of each station's actuator (vertical at the wheel)")
     actuator_bandwidth: float = _f(10.0, "Hz", 0.01, 1e4, "first-order lag corner of the actuators")
     # --- drive -----------------------------------------------------------------------------------------
-    drive_torque_max: float = _f(9000.0, "N m", 0.0, 1e7, "sprocket torque limit of the speed driver")
+    drive_torque_max: float = _f(3000.0, "N m", 0.0, 1e7,
+                                 "sprocket torque limit of the speed driver and the brakes: 2 x 3000 / 0.22 = "
+                                 "27 kN, 0.67 g (beyond the grip of pads on asphalt, below a wheelie)")
     driver_kp: float = _f(2500.0, "N m s/rad", 0.0, 1e8, "speed driver P gain on sprocket speed")
     driver_ki: float = _f(15000.0, "N m/rad", 0.0, 1e9, "speed driver I gain")
     engine_speed: tuple = _f((80.0, 150.0, 220.0, 290.0, 330.0), "rad/s", 0.0, 2000.0,
                              "engine map speeds (800..3150 rpm)")
     engine_torque: tuple = _f((230.0, 300.0, 320.0, 300.0, 0.0), "N m", 0.0, 1e5,
                               "full-load engine torque at those speeds (~80 kW diesel; assumption)")
-    gear_ratio: float = _f(25.0, "-", 0.1, 1e3, "engine speed / sprocket speed (one fixed ratio)")
+    gear_ratios: tuple = _f((40.0, 24.0, 14.0, 8.0, 4.2), "-", 0.1, 1e3,
+                            "engine speed / sprocket speed per gear; an ideal automatic picks the gear with "
+                            "the most torque (top speed 330 / 4.2 * 0.22 = 17 m/s); assumption")
     drivetrain_efficiency: float = _f(0.85, "-", 0.0, 1.0, "gearbox and final drives", lo_open=True)
+    # --- aerodynamics ---------------------------------------------------------------------------------------
+    drag_area: float = _f(3.0, "m^2", 0.0, 100.0,
+                          "C_d A: ~0.85 x 3.6 m^2 frontal area of a 1.9 m wide, 1.9 m high hull; 0 switches "
+                          "aerodynamic drag off")
+    air_density: float = _f(1.2, "kg/m^3", 0.0, 10.0, "ISA sea level")
     # --- driver seat (reported accelerations) ----------------------------------------------------------
     seat_position: tuple = _f((0.9, 0.35, 0.3), "m", -10.0, 10.0, "driver seat point in the hull frame")
 
     def __post_init__(self) -> None:
         _validate(self, sizes={"hull_box": 3, "road_wheel_x": 4, "torsion_rate": 4, "torsion_preload": 4,
                                "damper_stations": 4, "damper_velocity": 7, "damper_force_bump": 7,
-                               "damper_force_rebound": 7, "engine_speed": 5, "engine_torque": 5,
+                               "damper_force_rebound": 7, "engine_speed": 5, "engine_torque": 5, "gear_ratios": 5,
                                "seat_position": 3})
         if any(np.diff(self.damper_velocity) <= 0):
             raise ValueError(f"VehicleParams.damper_velocity = {self.damper_velocity} must be strictly "
@@ -296,8 +305,8 @@ _P_FIELDS = [
     ("sprocket", 3),         # x, z, r
     ("j_belt", 1), ("k_track", 1), ("track_free_len", 1), ("c_track", 1),
     ("f_act_max", 1), ("act_tau", 1),
-    ("tq_max", 1), ("kp", 1), ("ki", 1), ("eng_w", 5), ("eng_t", 5), ("gear", 1), ("eta", 1),
-    ("seat", 3), ("ground_z", 1),
+    ("tq_max", 1), ("kp", 1), ("ki", 1), ("eng_w", 5), ("eng_t", 5), ("gear", 5), ("eta", 1),
+    ("seat", 3), ("ground_z", 1), ("drag", 1),
 ]
 P_OFF: dict[str, int] = {}
 _o = 0
@@ -397,8 +406,9 @@ def pack_vehicle(vp: VehicleParams) -> np.ndarray:
     put("ki", vp.driver_ki)
     put("eng_w", vp.engine_speed)
     put("eng_t", vp.engine_torque)
-    put("gear", vp.gear_ratio)
+    put("gear", vp.gear_ratios)
     put("eta", vp.drivetrain_efficiency)
     put("seat", vp.seat_position)
     put("ground_z", vp.ground_z)
+    put("drag", 0.5 * vp.air_density * vp.drag_area)
     return p

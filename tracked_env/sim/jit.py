@@ -4,12 +4,50 @@
 ``fastmath`` stays off: the physics tests compare against references at 1e-12 and the kernels must give the
 same trajectory for one vehicle alone and in a batch.  ``error_model="numpy"`` lets division by zero give
 inf instead of raising (the kernels detect non-finite state themselves and flag divergence).
+
+Numba bakes module-level constants (the parameter and state offsets of ``params.py`` and ``layout.py``)
+into the compiled code but keys its cache only on the kernel's own source file.  The cache locators below
+add a hash of every source file the kernels depend on, so a changed layout can never load a stale kernel.
 """
+import hashlib
 import os
+from pathlib import Path
 
 import numba
+from numba.core import caching
 
 CACHE = os.environ.get("TRACKED_ENV_NO_CACHE", "0") != "1"
+
+_PKG = Path(__file__).resolve().parent.parent          # tracked_env/
+_DEPS = sorted((_PKG / "sim").glob("*.py")) + [_PKG / "params.py"]
+DEPS_HASH = hashlib.sha1(b"".join(p.read_bytes() for p in _DEPS)).hexdigest()
+
+
+class _DepsStampMixin:
+    def get_source_stamp(self):
+        return (super().get_source_stamp(), DEPS_HASH)
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not str(Path(py_file).resolve()).startswith(str(_PKG)):
+            return None
+        return super().from_function(py_func, py_file)
+
+
+class _UserDirLocator(_DepsStampMixin, caching.UserProvidedCacheLocator):
+    pass
+
+
+class _InTreeLocator(_DepsStampMixin, caching.InTreeCacheLocator):
+    pass
+
+
+class _UserWideLocator(_DepsStampMixin, caching.UserWideCacheLocator):
+    pass
+
+
+if _UserDirLocator not in caching.CacheImpl._locator_classes:
+    caching.CacheImpl._locator_classes[0:0] = [_UserDirLocator, _InTreeLocator, _UserWideLocator]
 
 njit = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True)
 njit_parallel = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, parallel=True)

@@ -75,6 +75,7 @@ P_GEAR = P_OFF["gear"]
 P_ETA = P_OFF["eta"]
 P_SEAT = P_OFF["seat"]
 P_GZ = P_OFF["ground_z"]
+P_DRAG = P_OFF["drag"]
 
 N_NODES = L.N_NODES
 V_LIMIT = 100.0      # |v| [m/s] beyond which a vehicle counts as diverged
@@ -823,13 +824,23 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, 
                 hi = prm[P_TQ]
                 lo = -prm[P_TQ]
                 if mode == L.MODE_ENGINE:
-                    we = prm[P_GEAR] * abs(0.5 * (st[L.S_SPW] + st[L.S_SPW + 1]))
-                    if we < prm[P_EW]:
-                        we = prm[P_EW]
-                    te = interp_ext(prm, P_EW, P_ET, 5, we)
-                    if te < 0.0:
-                        te = 0.0
-                    hi = 0.5 * prm[P_ETA] * prm[P_GEAR] * te
+                    # full-load engine torque through the gear that gives the most (ideal automatic), shared
+                    # by the two sprockets; the driver's PI is the throttle; brakes may still take -tq_max
+                    wmean = abs(0.5 * (st[L.S_SPW] + st[L.S_SPW + 1]))
+                    best = 0.0
+                    for g in range(5):
+                        ratio = prm[P_GEAR + g]
+                        we = ratio * wmean
+                        if we > prm[P_EW + 4]:
+                            continue
+                        if we < prm[P_EW]:
+                            we = prm[P_EW]
+                        te = interp_ext(prm, P_EW, P_ET, 5, we) * ratio
+                        if te > best:
+                            best = te
+                    hi = 0.5 * prm[P_ETA] * best
+                    if hi > prm[P_TQ]:
+                        hi = prm[P_TQ]
                 if tq > hi:
                     tq = hi
                 elif tq < lo:
@@ -842,6 +853,12 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, 
             # the nodes, so the hull takes the reaction of the rotor's spin-up, -(drive + load) = -J dw/dt
             if mode != L.MODE_PRESCRIBED:
                 Th[1] -= tq + load
+
+        # ---- aerodynamic drag at the CG: -1/2 rho C_d A |v| v ---------------------------------------------
+        vmag = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+        Fh[0] -= prm[P_DRAG] * vmag * vel[0]
+        Fh[1] -= prm[P_DRAG] * vmag * vel[1]
+        Fh[2] -= prm[P_DRAG] * vmag * vel[2]
 
         # ---- crane: a vertical force on the hull CG (scenarios lower the vehicle gently onto the soil) ------
         Fh[2] += cmd[L.C_LIFT]

@@ -1,0 +1,106 @@
+"""Path-following driver: pure pursuit on a polyline, giving the yaw-rate command of the speed driver.
+
+The kernel's speed driver turns (speed, yaw rate) into differential sprocket speeds; this driver picks the
+yaw rate at the control rate, as a human driver would: aim at the point of the path one look-ahead distance
+ahead and steer on the circle through it (Coulter, *Implementation of the Pure Pursuit Path Tracking
+Algorithm*, CMU-RI-TR-92-01): ``yaw_rate = 2 v sin(alpha) / L_d``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tracked_env.sim.jit import njit
+
+
+@njit
+def pure_pursuit(x, y, yaw, speed, path, start, lookahead, closed):
+    """Yaw-rate command [rad/s] and the index of the path segment nearest the vehicle.
+
+    ``path`` (n, 2) waypoints [m]; the search for the nearest segment starts at ``start`` and looks a
+    limited way ahead (so a loop course that crosses itself is followed in order); ``closed``: the path is
+    a loop.  The goal point is the first point on the path at ``lookahead`` from the vehicle beyond the
+    nearest point (the path's end point for an open path near its end)."""
+    n = path.shape[0]
+    n_seg = n if closed else n - 1
+    best = 1e300
+    best_k = start
+    best_t = 0.0
+    window = 50 if n_seg > 50 else n_seg
+    for m in range(window):
+        k = (start + m) % n_seg
+        ax, ay = path[k, 0], path[k, 1]
+        bx, by = path[(k + 1) % n, 0], path[(k + 1) % n, 1]
+        dx, dy = bx - ax, by - ay
+        l2 = dx * dx + dy * dy
+        t = ((x - ax) * dx + (y - ay) * dy) / l2 if l2 > 0 else 0.0
+        t = min(max(t, 0.0), 1.0)
+        px, py = ax + t * dx, ay + t * dy
+        d2 = (x - px) ** 2 + (y - py) ** 2
+        if d2 < best:
+            best, best_k, best_t = d2, k, t
+    # walk forward from the nearest point until one look-ahead away
+    gx = path[n - 1, 0]
+    gy = path[n - 1, 1]
+    k = best_k
+    t = best_t
+    for _ in range(n_seg):
+        ax, ay = path[k, 0], path[k, 1]
+        bx, by = path[(k + 1) % n, 0], path[(k + 1) % n, 1]
+        found = False
+        # intersect the segment from parameter t on with the circle of radius lookahead
+        dx, dy = bx - ax, by - ay
+        fx, fy = ax - x, ay - y
+        a = dx * dx + dy * dy
+        bq = 2 * (fx * dx + fy * dy)
+        c = fx * fx + fy * fy - lookahead * lookahead
+        disc = bq * bq - 4 * a * c
+        if a > 0 and disc >= 0:
+            s = (-bq + math.sqrt(disc)) / (2 * a)
+            if t <= s <= 1.0:
+                gx, gy = ax + s * dx, ay + s * dy
+                found = True
+        if found:
+            break
+        t = 0.0
+        k += 1
+        if k >= n_seg:
+            if not closed:
+                break
+            k = 0
+    alpha = math.atan2(gy - y, gx - x) - yaw
+    alpha = math.atan2(math.sin(alpha), math.cos(alpha))
+    ld = math.sqrt((gx - x) ** 2 + (gy - y) ** 2)
+    if ld < 1e-6:
+        return 0.0, best_k
+    return 2.0 * speed * math.sin(alpha) / ld, best_k
+
+
+class PathFollower:
+    """Pure pursuit on a polyline; call ``yaw_rate(state_row)`` at the control rate."""
+
+    def __init__(self, path: np.ndarray, lookahead_m: float = 4.0, closed: bool = False,
+                 max_yaw_rate: float = 1.0):
+        path = np.asarray(path, dtype=np.float64)
+        if path.ndim != 2 or path.shape[1] != 2 or path.shape[0] < 2:
+            raise ValueError(f"PathFollower.path must have shape (n >= 2, 2), got {path.shape}")
+        if not np.all(np.isfinite(path)):
+            raise ValueError("PathFollower.path has non-finite waypoints")
+        if not (math.isfinite(lookahead_m) and 0.5 <= lookahead_m <= 100.0):
+            raise ValueError(f"PathFollower.lookahead_m = {lookahead_m!r} outside [0.5, 100] m")
+        if not (math.isfinite(max_yaw_rate) and max_yaw_rate > 0):
+            raise ValueError(f"PathFollower.max_yaw_rate = {max_yaw_rate!r} must be > 0 rad/s")
+        self.path = path
+        self.lookahead = float(lookahead_m)
+        self.closed = bool(closed)
+        self.max_yaw_rate = float(max_yaw_rate)
+        self.index = 0
+
+    def reset(self) -> None:
+        self.index = 0
+
+    def yaw_rate(self, x: float, y: float, yaw: float, speed: float) -> float:
+        w, self.index = pure_pursuit(x, y, yaw, abs(speed) + 0.5, self.path, self.index, self.lookahead,
+                                     self.closed)
+        return float(np.clip(w, -self.max_yaw_rate, self.max_yaw_rate))
