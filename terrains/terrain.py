@@ -2,21 +2,25 @@
 
 The grid is node-based: ``elevation[i, j]`` is the height at ``x = x0 + i * cell_m``, ``y = y0 + j * cell_m``
 (first axis along x).  The kernels interpolate elevation and rut bilinearly between nodes and take the soil
-of the nearest node.  A point outside ``[x0, x_max] x [y0, y_max]`` is off the map: the kernels flag the
-vehicle (status bit ``STATUS_OFF_MAP``) instead of clamping.
+(and its per-node scale factor on the Bekker moduli) of the nearest node.  A point outside
+``[x0, x_max] x [y0, y_max]`` is off the map: the kernels flag the vehicle (status bit ``STATUS_OFF_MAP``;
+the env ends the episode) instead of clamping or raising an index error.
 
-The multi-pass state (``MultiPassState``) lives beside the read-only base grids: per node the plastic
-sinkage (rut depth below the original surface) and the largest pressure seen.  It can be kept from run to
-run, copied, or reset; several vehicles can share one base terrain, each with its own state.
+The base grids are read-only and shared by every vehicle on the terrain.  The multi-pass state
+(``MultiPassState``: plastic sinkage and largest pressure per node) is tiled: only the 32 x 32-node tiles a
+vehicle has deformed hold memory.  ``Terrain.state`` is the state of the terrain's own vehicle (vehicle 0 of
+a ``Simulator``); keep it for the next run (multi-pass across runs), ``copy()`` it, or ``reset_state()``
+to the terrain's base state (virgin soil plus any ruts the terrain came with).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from tracked_env.params import SoilParams, pack_soil
+from tracked_env.sim.state import MASK, SHIFT, TILE, tile_grid_shape
 from terrains.soils import get_soil
 
 N_GRID = 5  # grid vector: x0, y0, cell, nx, ny
@@ -24,66 +28,226 @@ N_GRID = 5  # grid vector: x0, y0, cell, nx, ny
 
 @dataclass
 class MultiPassState:
-    """Per-node soil memory.  ``rut``: plastic sinkage below the original surface [m] (never decreases);
-    ``p_max``: the largest pressure the node has carried [Pa]; ``passes``: loadings past the virgin curve."""
+    """Tiled per-node soil memory of one vehicle.
 
+    ``tile_map`` (ntx, nty) int32: pool slot of each tile or -1; ``rut`` / ``p_max`` (capacity, 32, 32)
+    float32: plastic sinkage below the original surface [m] (never decreases) and the largest pressure the
+    node has carried [Pa]; ``count`` (1,) int64: slots in use; ``shape``: the terrain grid (nx, ny)."""
+
+    tile_map: np.ndarray
     rut: np.ndarray
     p_max: np.ndarray
+    count: np.ndarray
+    shape: tuple = field(default=(0, 0))
 
     @classmethod
-    def zeros(cls, shape: tuple[int, int]) -> "MultiPassState":
-        return cls(np.zeros(shape), np.zeros(shape))
+    def zeros(cls, shape: tuple[int, int], capacity: int = 64) -> "MultiPassState":
+        tm = np.full(tile_grid_shape(*shape), -1, dtype=np.int32)
+        return cls(tm, np.zeros((capacity, TILE, TILE), np.float32), np.zeros((capacity, TILE, TILE), np.float32),
+                   np.zeros(1, np.int64), tuple(shape))
 
-    def copy(self) -> "MultiPassState":
-        return MultiPassState(self.rut.copy(), self.p_max.copy())
+    @property
+    def capacity(self) -> int:
+        return self.rut.shape[0]
 
-    def reset(self) -> None:
-        self.rut[...] = 0.0
-        self.p_max[...] = 0.0
+    @property
+    def tiles_used(self) -> int:
+        return int(self.count[0])
 
     @property
     def nbytes(self) -> int:
-        return self.rut.nbytes + self.p_max.nbytes
+        """Memory this vehicle's state holds (tile map + the pool slots in use) [bytes]."""
+        return int(self.tile_map.nbytes + 2 * self.tiles_used * TILE * TILE * 4)
+
+    def copy(self) -> "MultiPassState":
+        n = max(self.tiles_used, 1)
+        cap = max(self.capacity, n)
+        out = MultiPassState.zeros(self.shape, cap)
+        out.assign(self)
+        return out
+
+    def assign(self, other: "MultiPassState") -> None:
+        """Make this state equal to ``other``, in place (its arrays may be views into a simulator)."""
+        if other.shape != self.shape:
+            raise ValueError(f"MultiPassState.assign: grid {other.shape} does not match {self.shape}")
+        n = other.tiles_used
+        if n > self.capacity:
+            raise ValueError(f"MultiPassState.assign: {n} tiles do not fit a pool of {self.capacity}")
+        self.tile_map[...] = other.tile_map
+        self.rut[...] = 0.0
+        self.p_max[...] = 0.0
+        self.rut[:n] = other.rut[:n]
+        self.p_max[:n] = other.p_max[:n]
+        self.count[0] = n
+
+    def reset(self) -> None:
+        """Virgin soil everywhere."""
+        self.tile_map[...] = -1
+        self.rut[...] = 0.0
+        self.p_max[...] = 0.0
+        self.count[0] = 0
+
+    def grown(self, capacity: int) -> "MultiPassState":
+        out = MultiPassState.zeros(self.shape, capacity)
+        out.assign(self)
+        return out
+
+    def dense(self, which: str = "rut") -> np.ndarray:
+        """The full (nx, ny) grid of ``rut`` or ``p_max`` (for plots and tests; costs a full grid)."""
+        pool = {"rut": self.rut, "p_max": self.p_max}.get(which)
+        if pool is None:
+            raise ValueError(f"MultiPassState.dense: which = {which!r}, valid: 'rut', 'p_max'")
+        nx, ny = self.shape
+        out = np.zeros((self.tile_map.shape[0] * TILE, self.tile_map.shape[1] * TILE), np.float32)
+        for ti, tj in zip(*np.nonzero(self.tile_map >= 0)):
+            out[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE] = pool[self.tile_map[ti, tj]]
+        return out[:nx, :ny]
+
+    def value(self, i: int, j: int, which: str = "rut") -> float:
+        slot = self.tile_map[i >> SHIFT, j >> SHIFT]
+        if slot < 0:
+            return 0.0
+        pool = self.rut if which == "rut" else self.p_max
+        return float(pool[slot, i & MASK, j & MASK])
+
+    def write_dense(self, rut: np.ndarray, p_max: np.ndarray) -> None:
+        """Merge dense grids (e.g. the ruts a terrain comes with) into the state: max with what is there."""
+        if rut.shape != self.shape or p_max.shape != self.shape:
+            raise ValueError(f"MultiPassState.write_dense: grids {rut.shape}, {p_max.shape} must be {self.shape}")
+        if np.any(~np.isfinite(rut)) or np.any(rut < 0):
+            raise ValueError("MultiPassState.write_dense: rut depths must be finite and >= 0")
+        nx, ny = self.shape
+        ntx, nty = self.tile_map.shape
+        need = []
+        for ti in range(ntx):
+            for tj in range(nty):
+                blk = rut[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
+                if np.any(blk > 0) and self.tile_map[ti, tj] < 0:
+                    need.append((ti, tj))
+        if self.tiles_used + len(need) > self.capacity:
+            raise ValueError(f"MultiPassState.write_dense: needs {self.tiles_used + len(need)} tiles, pool has "
+                             f"{self.capacity}; grow it first")
+        for ti, tj in need:
+            self.tile_map[ti, tj] = self.count[0]
+            self.count[0] += 1
+        for ti, tj in zip(*np.nonzero(self.tile_map >= 0)):
+            s = self.tile_map[ti, tj]
+            blk_r = rut[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
+            blk_p = p_max[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
+            a, b = blk_r.shape
+            self.rut[s, :a, :b] = np.maximum(self.rut[s, :a, :b], blk_r)
+            self.p_max[s, :a, :b] = np.maximum(self.p_max[s, :a, :b], blk_p)
+
+    def tiles_needed(self, rut: np.ndarray) -> int:
+        ntx, nty = self.tile_map.shape
+        n = 0
+        for ti in range(ntx):
+            for tj in range(nty):
+                if np.any(rut[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE] > 0):
+                    n += 1
+        return n
+
+
+def _check_grid(name: str, arr: np.ndarray, shape: tuple[int, int]) -> None:
+    if arr.shape != shape:
+        raise ValueError(f"Terrain.{name} has shape {arr.shape}, elevation has {shape}; they must match")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(f"Terrain.{name} has a non-finite value at node {tuple(bad)}")
 
 
 class Terrain:
-    """Elevation grid plus soil lookup table plus multi-pass state."""
+    """Elevation grid + soil lookup table (+ per-node scatter) + multi-pass state (+ optional course).
+
+    ``soils``: the soil table (SoilParams or names of ``terrains.SOILS``); ``soil_index`` (nx, ny): which
+    soil at each node; ``soil_scale`` (nx, ny): factor on k_c and k_phi at each node (1: as tabulated);
+    ``base_rut`` (nx, ny): ruts the terrain comes with [m] (their soil is compacted: its p_max is the
+    virgin pressure at that depth); ``course``: waypoints (n, 2) [m] of a course to drive, ``course_closed``
+    whether it is a loop; ``name``: label of the generator or preset.
+    """
 
     def __init__(self, elevation: np.ndarray, cell_m: float, soils: "list[SoilParams | str]",
-                 soil_index: np.ndarray | None = None, origin: tuple[float, float] = (0.0, 0.0)):
+                 soil_index: np.ndarray | None = None, origin: tuple[float, float] = (0.0, 0.0),
+                 soil_scale: np.ndarray | None = None, base_rut: np.ndarray | None = None,
+                 course: np.ndarray | None = None, course_closed: bool = False, name: str = "terrain"):
         elevation = np.asarray(elevation, dtype=np.float64)
         if elevation.ndim != 2 or elevation.shape[0] < 2 or elevation.shape[1] < 2:
             raise ValueError(f"Terrain.elevation must be a 2-D array of at least 2x2 nodes, got shape "
                              f"{elevation.shape}")
-        if not np.all(np.isfinite(elevation)):
-            bad = np.argwhere(~np.isfinite(elevation))[0]
-            raise ValueError(f"Terrain.elevation has a non-finite value at node {tuple(bad)}; every "
-                             "elevation must be finite")
-        if not (isinstance(cell_m, (int, float)) and math.isfinite(cell_m) and cell_m > 0):
+        _check_grid("elevation", elevation, elevation.shape)
+        if isinstance(cell_m, bool) or not (isinstance(cell_m, (int, float, np.floating)) and math.isfinite(cell_m)
+                                            and cell_m > 0):
             raise ValueError(f"Terrain.cell_m = {cell_m!r} must be a finite number > 0 [m]")
-        if len(soils) == 0:
-            raise ValueError("Terrain.soils must name at least one soil")
+        if not isinstance(soils, (list, tuple)) or len(soils) == 0:
+            raise ValueError("Terrain.soils must be a non-empty list of SoilParams or soil names")
         self.soils = [get_soil(s) for s in soils]
+        shape = elevation.shape
         if soil_index is None:
-            soil_index = np.zeros(elevation.shape, dtype=np.int64)
+            soil_index = np.zeros(shape, dtype=np.int64)
         soil_index = np.asarray(soil_index)
-        if soil_index.shape != elevation.shape:
-            raise ValueError(f"Terrain.soil_index has shape {soil_index.shape}, elevation has "
-                             f"{elevation.shape}; they must match")
+        if soil_index.shape != shape:
+            raise ValueError(f"Terrain.soil_index has shape {soil_index.shape}, elevation has {shape}; they "
+                             "must match")
+        if not np.issubdtype(soil_index.dtype, np.integer):
+            raise ValueError(f"Terrain.soil_index must hold integers, got dtype {soil_index.dtype}")
         if soil_index.size and (soil_index.min() < 0 or soil_index.max() >= len(self.soils)):
             raise ValueError(f"Terrain.soil_index values must lie in [0, {len(self.soils) - 1}], got "
                              f"[{soil_index.min()}, {soil_index.max()}]")
-        ox, oy = (float(v) for v in origin)
+        if soil_scale is None:
+            soil_scale = np.ones(shape)
+        soil_scale = np.asarray(soil_scale, dtype=np.float64)
+        _check_grid("soil_scale", soil_scale, shape)
+        if soil_scale.min() <= 0:
+            raise ValueError(f"Terrain.soil_scale must be > 0 everywhere, got minimum {soil_scale.min()}")
+        try:
+            ox, oy = (float(v) for v in origin)
+        except (TypeError, ValueError):
+            raise ValueError(f"Terrain.origin = {origin!r} must be two numbers [m]") from None
         if not (math.isfinite(ox) and math.isfinite(oy)):
             raise ValueError(f"Terrain.origin = {origin!r} must be finite [m]")
         self.elevation = elevation
         self.elevation.flags.writeable = False
         self.soil_index = soil_index.astype(np.int64)
         self.soil_index.flags.writeable = False
+        self.soil_scale = soil_scale
+        self.soil_scale.flags.writeable = False
         self.cell_m = float(cell_m)
         self.origin = (ox, oy)
+        self.name = str(name)
         self.soil_table = np.stack([pack_soil(s) for s in self.soils])
-        self.state = MultiPassState.zeros(elevation.shape)
+        if course is not None:
+            course = np.asarray(course, dtype=np.float64)
+            if course.ndim != 2 or course.shape[1] != 2 or course.shape[0] < 2 or not np.all(np.isfinite(course)):
+                raise ValueError(f"Terrain.course must be finite waypoints of shape (n >= 2, 2), got "
+                                 f"{course.shape}")
+        self.course = course
+        self.course_closed = bool(course_closed)
+        self.base_rut = None
+        if base_rut is not None:
+            base_rut = np.asarray(base_rut, dtype=np.float64)
+            _check_grid("base_rut", base_rut, shape)
+            if base_rut.min() < 0:
+                raise ValueError("Terrain.base_rut must be >= 0 [m]")
+            self.base_rut = base_rut
+            self.base_rut.flags.writeable = False
+        self.base_state = self._make_base_state()
+        self.state = self.base_state.copy()
+
+    def _make_base_state(self) -> MultiPassState:
+        st = MultiPassState.zeros(self.shape, 16)
+        if self.base_rut is not None and np.any(self.base_rut > 0):
+            need = st.tiles_needed(self.base_rut)
+            st = MultiPassState.zeros(self.shape, max(16, need))
+            # the soil under an old rut was loaded to the virgin pressure at that depth
+            b = 0.3
+            pm = np.zeros(self.shape)
+            for k, s in enumerate(self.soils):
+                m = self.soil_index == k
+                if not s.rigid:
+                    pm[m] = s.k_eq(b) * self.soil_scale[m] * self.base_rut[m] ** s.n
+            rut = np.where(pm > 0, self.base_rut, 0.0)
+            st.write_dense(rut.astype(np.float32), pm.astype(np.float32))
+        return st
 
     # geometry ---------------------------------------------------------------------------------------
     @property
@@ -97,34 +261,67 @@ class Terrain:
         return (self.origin[0], self.origin[0] + (nx - 1) * self.cell_m,
                 self.origin[1], self.origin[1] + (ny - 1) * self.cell_m)
 
+    def contains(self, x: float, y: float) -> bool:
+        x0, x1, y0, y1 = self.bounds
+        return bool(x0 <= x <= x1 and y0 <= y <= y1)
+
     def grid_vector(self) -> np.ndarray:
         nx, ny = self.shape
         return np.array([self.origin[0], self.origin[1], self.cell_m, nx, ny], dtype=np.float64)
 
-    def height(self, x: float, y: float) -> float:
-        """Original surface height at (x, y), bilinear [m] (Python, for scripts and tests)."""
-        return float(_bilinear_py(self.elevation, self.grid_vector(), x, y))
+    def _cell(self, x: float, y: float):
+        x0, y0, cell, nx, ny = self.grid_vector()
+        fx, fy = (x - x0) / cell, (y - y0) / cell
+        if not (0 <= fx <= nx - 1 and 0 <= fy <= ny - 1):
+            raise ValueError(f"Terrain: point ({x}, {y}) is off the map, bounds {self.bounds}")
+        i, j = min(int(fx), int(nx) - 2), min(int(fy), int(ny) - 2)
+        return i, j, fx - i, fy - j
 
-    def rut_at(self, x: float, y: float) -> float:
-        return float(_bilinear_py(self.state.rut, self.grid_vector(), x, y))
+    def height(self, x: float, y: float) -> float:
+        """Original surface height at (x, y), bilinear [m]."""
+        i, j, tx, ty = self._cell(x, y)
+        g = self.elevation
+        return float((1 - tx) * (1 - ty) * g[i, j] + tx * (1 - ty) * g[i + 1, j]
+                     + (1 - tx) * ty * g[i, j + 1] + tx * ty * g[i + 1, j + 1])
+
+    def rut_at(self, x: float, y: float, state: MultiPassState | None = None) -> float:
+        """Plastic sinkage of ``state`` (default: the terrain's) at (x, y), bilinear [m]."""
+        st = self.state if state is None else state
+        i, j, tx, ty = self._cell(x, y)
+        v = st.value
+        return float((1 - tx) * (1 - ty) * v(i, j) + tx * (1 - ty) * v(i + 1, j)
+                     + (1 - tx) * ty * v(i, j + 1) + tx * ty * v(i + 1, j + 1))
+
+    def surface(self, x: float, y: float) -> float:
+        """Current surface: original height less the rut [m]."""
+        return self.height(x, y) - self.rut_at(x, y)
+
+    def soil_at(self, x: float, y: float) -> SoilParams:
+        i, j, tx, ty = self._cell(x, y)
+        return self.soils[self.soil_index[i + (tx >= 0.5), j + (ty >= 0.5)]]
 
     # state ------------------------------------------------------------------------------------------
     def new_state(self) -> MultiPassState:
-        return MultiPassState.zeros(self.shape)
+        """A fresh copy of the base state (virgin soil plus the terrain's own ruts)."""
+        return self.base_state.copy()
 
     def reset_state(self) -> None:
-        self.state.reset()
+        """Back to the base state, in place (a simulator driving on this terrain sees it at once)."""
+        self.state.assign(self.base_state)
 
     # constructors -----------------------------------------------------------------------------------
     @classmethod
     def flat(cls, soil: "SoilParams | str" = "rigid", length_m: float = 60.0, width_m: float = 12.0,
              cell_m: float = 0.05, origin: tuple[float, float] | None = None) -> "Terrain":
         """Flat homogeneous ground; the vehicle starts near x = 5 m, y = 0 (origin (-5, -width/2))."""
+        for name, v in (("length_m", length_m), ("width_m", width_m), ("cell_m", cell_m)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"Terrain.flat: {name} = {v!r} must be a finite number > 0 [m]")
         nx = int(round(length_m / cell_m)) + 1
         ny = int(round(width_m / cell_m)) + 1
         if origin is None:
             origin = (-5.0, -width_m / 2)
-        return cls(np.zeros((nx, ny)), cell_m, [soil], origin=origin)
+        return cls(np.zeros((nx, ny)), cell_m, [soil], origin=origin, name=f"flat_{get_soil(soil).name}")
 
     @classmethod
     def obstacle_course(cls, n_obstacles: int = 6, height_m: float = 0.10, length_m: float = 0.60,
@@ -134,29 +331,17 @@ class Terrain:
 
         Each obstacle is a cosine bump ``h = H/2 (1 - cos(2 pi s / length))`` (smooth, so the pitch
         response is the vehicle's, not the grid's)."""
-        for name, v, lo in (("n_obstacles", n_obstacles, 0), ("height_m", height_m, 0.0),
-                            ("length_m", length_m, cell_m), ("spacing_m", spacing_m, length_m)):
-            if not (math.isfinite(v) and v >= lo):
-                raise ValueError(f"obstacle_course.{name} = {v!r} must be >= {lo}")
+        from terrains.features import obstacle_profile
+        if isinstance(n_obstacles, bool) or not isinstance(n_obstacles, (int, np.integer)) or n_obstacles < 0:
+            raise ValueError(f"obstacle_course.n_obstacles = {n_obstacles!r} must be an integer >= 0")
+        for name, v, lo in (("height_m", height_m, 0.0), ("length_m", length_m, cell_m),
+                            ("spacing_m", spacing_m, length_m), ("cell_m", cell_m, 1e-3)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= lo):
+                raise ValueError(f"obstacle_course.{name} = {v!r} must be a finite number >= {lo}")
         total = first_x_m + n_obstacles * spacing_m + 15.0
         t = cls.flat("rigid", length_m=total + 5.0, width_m=width_m, cell_m=cell_m)
         x = t.origin[0] + np.arange(t.shape[0]) * cell_m
-        h = np.zeros_like(x)
-        for k in range(n_obstacles):
-            s = x - (first_x_m + k * spacing_m)
-            inside = (s >= 0) & (s <= length_m)
-            h[inside] = 0.5 * height_m * (1 - np.cos(2 * np.pi * s[inside] / length_m))
+        h = obstacle_profile(x, [first_x_m + k * spacing_m for k in range(n_obstacles)], height_m, length_m)
         elev = np.repeat(h[:, None], t.shape[1], axis=1)
-        return cls(elev, cell_m, ["rigid"], origin=t.origin)
-
-
-def _bilinear_py(grid: np.ndarray, gv: np.ndarray, x: float, y: float) -> float:
-    """Slow reference of the kernels' bilinear lookup; NaN off the map."""
-    x0, y0, cell, nx, ny = gv
-    fx, fy = (x - x0) / cell, (y - y0) / cell
-    if not (0 <= fx <= nx - 1 and 0 <= fy <= ny - 1):
-        return float("nan")
-    i, j = min(int(fx), int(nx) - 2), min(int(fy), int(ny) - 2)
-    tx, ty = fx - i, fy - j
-    return ((1 - tx) * (1 - ty) * grid[i, j] + tx * (1 - ty) * grid[i + 1, j]
-            + (1 - tx) * ty * grid[i, j + 1] + tx * ty * grid[i + 1, j + 1])
+        course = np.array([[t.origin[0] + 8.0, 0.0], [t.bounds[1] - 1.0, 0.0]])
+        return cls(elev, cell_m, ["rigid"], origin=t.origin, course=course, name="rigid_obstacles")

@@ -46,7 +46,7 @@ def _drive(terrain, x0, seconds=3.0, speed=2.0, vehicle=None):
     ruts = []
     for _ in range(int(seconds / 0.05)):
         sim.step(n_substeps=50)
-        ruts.append(terrain.state.rut.copy())
+        ruts.append(terrain.state.dense().copy())
     assert not sim.status()["diverged"]
     return sim, ruts
 
@@ -74,9 +74,9 @@ def test_second_traversal_of_the_same_ruts_adds_less_sinkage():
     assert np.all(second >= first)
     assert np.mean(second - first) < 0.5 * np.mean(first)
     # copy and reset
-    assert np.array_equal(kept.rut >= 0, np.ones_like(kept.rut, dtype=bool))
+    assert np.all(kept.dense() >= 0)
     t.reset_state()
-    assert t.state.rut.max() == 0.0 and kept.rut.max() > 0.0
+    assert t.state.dense().max() == 0.0 and kept.dense().max() > 0.0
 
 
 def test_heavier_vehicle_deepens_the_rut_of_a_lighter_one():

@@ -127,7 +127,8 @@ def test_batch_equals_single_bitwise():
         batch.step(n_substeps=25)
     for e in range(3):
         assert np.array_equal(single.state[0], batch.state[e])
-        assert np.array_equal(single.rut[0], batch.rut[e])
+        assert np.array_equal(single.state_of(0).dense(), batch.state_of(e).dense())
+        assert single.state_of(0).dense().max() > 0
 
 
 def test_energy_does_not_grow_when_coasting_on_rigid_ground():

@@ -73,14 +73,51 @@ class Simulator:
         self.state = np.zeros((n_envs, N_STATE))
         self.cmd = np.zeros((n_envs, N_CMD))
         self.out = np.zeros((n_envs, N_OUT))
-        nx, ny = terrain.shape
-        self.rut = np.zeros((n_envs, nx, ny))
-        self.pmax = np.zeros((n_envs, nx, ny))
-        self.rut[0] = terrain.state.rut
-        self.pmax[0] = terrain.state.p_max
-        from terrains.terrain import MultiPassState
-        terrain.state = MultiPassState(self.rut[0], self.pmax[0])
         self._gv = terrain.grid_vector()
+        self._alloc_state([terrain.state] * n_envs, max(64, terrain.state.capacity))
+        self._bind_terrain_state()
+
+    # multi-pass state ----------------------------------------------------------------------------------
+    def _alloc_state(self, states, capacity: int) -> None:
+        """Stack the vehicles' tiled states into the kernel's arrays (each vehicle starts from its own copy)."""
+        from terrains.terrain import MultiPassState
+        n = self.n_envs
+        ntx, nty = states[0].tile_map.shape
+        self.tmap = np.full((n, ntx, nty), -1, dtype=np.int32)
+        self.trut = np.zeros((n, capacity, 32, 32), dtype=np.float32)
+        self.tpmax = np.zeros((n, capacity, 32, 32), dtype=np.float32)
+        self.tcount = np.zeros(n, dtype=np.int64)
+        for e, st in enumerate(states):
+            self.state_of(e).assign(st)
+        self._MPS = MultiPassState
+
+    def state_of(self, env: int = 0):
+        """Vehicle ``env``'s multi-pass state as a view into the kernel's arrays (valid until the pool grows)."""
+        from terrains.terrain import MultiPassState
+        return MultiPassState(self.tmap[env], self.trut[env], self.tpmax[env], self.tcount[env:env + 1],
+                              self.terrain.shape)
+
+    def _bind_terrain_state(self) -> None:
+        self.terrain.state = self.state_of(0)
+
+    def _grow_state_if_needed(self) -> None:
+        cap = self.trut.shape[1]
+        full = (self.out[:, layout.O_STATUS].astype(np.int64) & layout.STATUS_STATE_FULL) != 0
+        if self.tcount.max() >= 0.75 * cap or full.any():
+            states = [self.state_of(e).copy() for e in range(self.n_envs)]
+            self._alloc_state(states, 2 * cap)
+            self._bind_terrain_state()
+            self.out[:, layout.O_STATUS] = (self.out[:, layout.O_STATUS].astype(np.int64)
+                                            & ~layout.STATUS_STATE_FULL)
+
+    def reset_state(self, env: int = 0) -> None:
+        """Vehicle ``env``'s soil memory back to the terrain's base state."""
+        self.state_of(env).assign(self.terrain.base_state)
+
+    @property
+    def state_nbytes(self) -> int:
+        """Memory of the multi-pass state of all vehicles: tile maps plus the pool slots in use [bytes]."""
+        return int(self.tmap.nbytes + 2 * int(self.tcount.sum()) * 32 * 32 * 4)
 
     # ------------------------------------------------------------------------------------------------
     def place(self, env: int = 0, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, speed: float = 0.0,
@@ -107,9 +144,10 @@ class Simulator:
                 raise ValueError(f"commands[:, C_MODE] = {mode} must be 0, 1, 2 or 3")
             self.cmd[...] = commands
         fn = step_serial if self.n_envs == 1 else step_batch
-        fn(self.params, self.state, self.cmd, self.dt, int(n_substeps), self.terrain.elevation,
-           self.terrain.soil_index, self.terrain.soil_table, self._gv, self.rut, self.pmax, self.out,
-           self.n_newton)
+        t = self.terrain
+        fn(self.params, self.state, self.cmd, self.dt, int(n_substeps), t.elevation, t.soil_index, t.soil_scale,
+           t.soil_table, self._gv, self.tmap, self.trut, self.tpmax, self.tcount, self.out, self.n_newton)
+        self._grow_state_if_needed()
         return self.out
 
     # convenience views ---------------------------------------------------------------------------------

@@ -78,7 +78,7 @@ MODE_SPEED_PI, MODE_ENGINE, MODE_PRESCRIBED, MODE_FREE = 0, 1, 2, 3
 
 # ---- outputs ----------------------------------------------------------------------------------------
 _OUT = [
-    ("status", 1),          # bit 0 diverged, bit 1 left the terrain map
+    ("status", 1),          # bit 0 diverged, bit 1 left the terrain map, bit 2 multi-pass pool full
     ("seat_acc", 3),        # acceleration of the seat point, hull frame, without gravity [m/s^2]
     ("hull_acc", 3),        # CG acceleration, world [m/s^2]
     ("alpha", 3),           # angular acceleration, body [rad/s^2]
@@ -127,3 +127,4 @@ O_ACTP = O["act_power"].start
 O_FWD = O["forward_speed"].start
 STATUS_DIVERGED = 1
 STATUS_OFF_MAP = 2
+STATUS_STATE_FULL = 4   # the multi-pass state pool was full: some rut writes were dropped (the owner grows it)

@@ -82,7 +82,6 @@ def janosi_hanamoto(p, j_mag, c, tan_phi, K):
 
 
 @njit_inline
-def nearest_soil(soil_index, i, j, tx, ty):
-    ii = i + 1 if tx >= 0.5 else i
-    jj = j + 1 if ty >= 0.5 else j
-    return soil_index[ii, jj]
+def nearest_node(i, j, tx, ty):
+    """The grid node nearest the point at fractions (tx, ty) of cell (i, j)."""
+    return (i + 1 if tx >= 0.5 else i), (j + 1 if ty >= 0.5 else j)

@@ -24,8 +24,9 @@ import numpy as np
 from tracked_env.params import P_OFF
 from tracked_env.sim import layout as L
 from tracked_env.sim.jit import njit, njit_inline, njit_parallel
-from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_soil,
+from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_node,
                                   soil_pressure, soil_row)
+from tracked_env.sim.state import tile_bilinear, tile_write_max
 from tracked_env.sim.track import (COH, DAMP, DDU, DLT, DPREV, GNX, GNY, GNZ, HF, HR, KEQ, KSH, KU,
                                    NEXP, NXR, NZR, PR, RIG, RUT, SOIL, TANPHI, WF, WR, WT, YLD,
                                    span_newton)
@@ -228,28 +229,28 @@ def _add_hull_force(Fh, Th, R, rx, ry, rz, fx, fy, fz):
 
 
 @njit_inline
-def _write_rut(rut, pmax, gv, x, y, eyx, eyy, half_width, delta, p):
+def _write_rut(tmap, trut, tpmax, tcount, gv, x, y, eyx, eyy, half_width, delta, p):
     """Multi-pass update across the track width: the rut deepens to delta (never rises), the pressure record
-    to p."""
+    to p.  False when the state pool is full (the write is dropped)."""
     cell = gv[2]
     nx = int(gv[3])
     ny = int(gv[4])
     nb = int(half_width / cell)
+    ok = True
     for m in range(-nb, nb + 1):
         xx = x + m * cell * eyx
         yy = y + m * cell * eyy
         ii = int(math.floor((xx - gv[0]) / cell + 0.5))
         jj = int(math.floor((yy - gv[1]) / cell + 0.5))
         if ii >= 0 and ii < nx and jj >= 0 and jj < ny:
-            if delta > rut[ii, jj]:
-                rut[ii, jj] = delta
-            if p > pmax[ii, jj]:
-                pmax[ii, jj] = p
+            if not tile_write_max(tmap, trut, tpmax, tcount, ii, jj, delta, p):
+                ok = False
+    return ok
 
 
 @njit
-def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, rut, pmax, out, n_newton, wk,
-                     backup):
+def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
+                     tcount, out, n_newton, wk, backup):
     """Advance one vehicle by ``n_sub`` steps of dt.  ``wk``: work buffer (N_WORK,), ``backup`` (N_STATE,).
 
     Status bits in ``out[O_STATUS]`` are sticky; a diverged vehicle keeps its last finite state and is not
@@ -509,10 +510,13 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, 
                     ND[KSH, nidx] = 1.0
                     continue
                 h = bilinear(elev, gi, gj, tx, ty)
-                sk = nearest_soil(soil_index, gi, gj, tx, ty)
+                ni, nj = nearest_node(gi, gj, tx, ty)
+                sk = soil_index[ni, nj]
                 n_, keq_, ku_, rig_, c_, tp_, K_, dm_ = soil_row(soil_table, sk, b)
+                if not rig_:
+                    keq_ *= soil_scale[ni, nj]     # per-node scatter of the Bekker moduli
                 d = h - tmp3[2]
-                rr = 0.0 if rig_ else bilinear(rut, gi, gj, tx, ty)
+                rr = 0.0 if rig_ else tile_bilinear(tmap, trut, gi, gj, tx, ty)
                 ND[SOIL, nidx] = sk
                 ND[DLT, nidx] = d
                 ND[RUT, nidx] = rr
@@ -646,7 +650,9 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, 
                     if ND[YLD, nidx] > 0.5:
                         _to_world(R, pos, NX[nidx], ys, NZ[nidx], tmp3)
                         zp = ND[DLT, nidx] - p / ND[KU, nidx]
-                        _write_rut(rut, pmax, gv, tmp3[0], tmp3[1], eyhx, eyhy, 0.5 * b, zp, p)
+                        if not _write_rut(tmap, trut, tpmax, tcount, gv, tmp3[0], tmp3[1], eyhx, eyhy,
+                                          0.5 * b, zp, p):
+                            status |= L.STATUS_STATE_FULL
                     w_len = lf + lr
                     wsum[s] += w_len
                     if 5 <= nidx <= 25:
@@ -1051,28 +1057,32 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_table, gv, 
 
 
 @njit_parallel
-def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_table, gv, rut, pmax, out, n_newton):
+def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
+               tcount, out, n_newton):
     """Advance every vehicle by ``n_sub`` substeps of ``dt``; parallel over vehicles.
 
     ``params`` (n, N_PARAMS), ``state`` (n, N_STATE), ``cmd`` (n, N_CMD), ``out`` (n, N_OUT) float64;
-    shared read-only terrain ``elev`` (nx, ny) [m], ``soil_index`` (nx, ny) int64, ``soil_table``
-    (n_soils, N_SOIL_COLS), grid vector ``gv`` (5,); per-vehicle multi-pass state ``rut`` and ``pmax``
-    (n, nx, ny).  Status bits in ``out[:, O_STATUS]`` are sticky until the caller clears them.
+    shared read-only terrain: ``elev`` (nx, ny) [m], ``soil_index`` (nx, ny) int64, ``soil_scale`` (nx, ny)
+    factor on the Bekker moduli, ``soil_table`` (n_soils, N_SOIL_COLS), grid vector ``gv`` (5,); per-vehicle
+    tiled multi-pass state (``sim.state``): ``tmap`` (n, ntx, nty) int32, ``trut`` and ``tpmax``
+    (n, capacity, 32, 32) float32, ``tcount`` (n,) int64.  Status bits in ``out[:, O_STATUS]`` are sticky
+    until the caller clears them.
     """
     n = state.shape[0]
     for e in numba.prange(n):
         backup = np.empty(L.N_STATE)
         wk = np.empty(N_WORK)
-        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_table, gv, rut[e],
-                         pmax[e], out[e], n_newton, wk, backup)
+        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_scale, soil_table, gv,
+                         tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk, backup)
 
 
 @njit
-def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_table, gv, rut, pmax, out, n_newton):
+def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
+                tcount, out, n_newton):
     """The same as ``step_batch`` on one thread (a batch of one pays no thread-pool overhead)."""
     n = state.shape[0]
     backup = np.empty(L.N_STATE)
     wk = np.empty(N_WORK)
     for e in range(n):
-        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_table, gv, rut[e],
-                         pmax[e], out[e], n_newton, wk, backup)
+        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_scale, soil_table, gv,
+                         tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk, backup)
