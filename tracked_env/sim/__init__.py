@@ -87,6 +87,7 @@ class Simulator:
         self.trut = np.zeros((n, capacity, 32, 32), dtype=np.float32)
         self.tpmax = np.zeros((n, capacity, 32, 32), dtype=np.float32)
         self.tcount = np.zeros(n, dtype=np.int64)
+        self._grow_at = int(0.75 * capacity)
         for e, st in enumerate(states):
             self.state_of(e).assign(st)
         self._MPS = MultiPassState
@@ -100,15 +101,14 @@ class Simulator:
     def _bind_terrain_state(self) -> None:
         self.terrain.state = self.state_of(0)
 
-    def _grow_state_if_needed(self) -> None:
+    def _grow_state(self) -> None:
+        """Double the tile pools (at 75 % use, or after an overflow), keeping every vehicle's state."""
         cap = self.trut.shape[1]
-        full = (self.out[:, layout.O_STATUS].astype(np.int64) & layout.STATUS_STATE_FULL) != 0
-        if self.tcount.max() >= 0.75 * cap or full.any():
-            states = [self.state_of(e).copy() for e in range(self.n_envs)]
-            self._alloc_state(states, 2 * cap)
-            self._bind_terrain_state()
-            self.out[:, layout.O_STATUS] = (self.out[:, layout.O_STATUS].astype(np.int64)
-                                            & ~layout.STATUS_STATE_FULL)
+        states = [self.state_of(e).copy() for e in range(self.n_envs)]
+        self._alloc_state(states, 2 * cap)
+        self._bind_terrain_state()
+        self.out[:, layout.O_STATUS] = (self.out[:, layout.O_STATUS].astype(np.int64)
+                                        & ~layout.STATUS_STATE_FULL)
 
     def reset_state(self, env: int = 0) -> None:
         """Vehicle ``env``'s soil memory back to the terrain's base state."""
@@ -145,9 +145,11 @@ class Simulator:
             self.cmd[...] = commands
         fn = step_serial if self.n_envs == 1 else step_batch
         t = self.terrain
-        fn(self.params, self.state, self.cmd, self.dt, int(n_substeps), t.elevation, t.soil_index, t.soil_scale,
-           t.soil_table, self._gv, self.tmap, self.trut, self.tpmax, self.tcount, self.out, self.n_newton)
-        self._grow_state_if_needed()
+        summary = fn(self.params, self.state, self.cmd, self.dt, int(n_substeps), t.elevation, t.soil_index,
+                     t.soil_scale, t.soil_table, self._gv, self.tmap, self.trut, self.tpmax, self.tcount, self.out,
+                     self.n_newton)
+        if (summary & layout.STATUS_STATE_FULL) or (summary >> 3) >= self._grow_at:
+            self._grow_state()
         return self.out
 
     # convenience views ---------------------------------------------------------------------------------

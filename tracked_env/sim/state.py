@@ -31,6 +31,15 @@ def tile_value(tmap, pool, i, j):
 @njit_inline
 def tile_bilinear(tmap, pool, i, j, tx, ty):
     """Bilinear value of the tiled field at the fractions (tx, ty) of cell (i, j)."""
+    a = i & MASK
+    b = j & MASK
+    if a < MASK and b < MASK:
+        # all four corners in one tile (31 cells in 32): one map lookup
+        slot = tmap[i >> SHIFT, j >> SHIFT]
+        if slot < 0:
+            return 0.0
+        return ((1.0 - tx) * (1.0 - ty) * pool[slot, a, b] + tx * (1.0 - ty) * pool[slot, a + 1, b]
+                + (1.0 - tx) * ty * pool[slot, a, b + 1] + tx * ty * pool[slot, a + 1, b + 1])
     return ((1.0 - tx) * (1.0 - ty) * tile_value(tmap, pool, i, j)
             + tx * (1.0 - ty) * tile_value(tmap, pool, i + 1, j)
             + (1.0 - tx) * ty * tile_value(tmap, pool, i, j + 1)

@@ -1056,6 +1056,20 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
     return status
 
 
+@njit
+def _pool_summary(tcount, out):
+    """Largest pool use over the vehicles times 8, plus STATUS_STATE_FULL if any vehicle's pool overflowed:
+    the owner grows the pools only when this says so (one integer instead of numpy calls per step)."""
+    m = 0
+    full = 0
+    for e in range(tcount.shape[0]):
+        if tcount[e] > m:
+            m = tcount[e]
+        if int(out[e, L.O_STATUS]) & L.STATUS_STATE_FULL:
+            full = L.STATUS_STATE_FULL
+    return m * 8 + full
+
+
 @njit_parallel
 def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
                tcount, out, n_newton):
@@ -1074,6 +1088,7 @@ def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
         wk = np.empty(N_WORK)
         vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_scale, soil_table, gv,
                          tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk, backup)
+    return _pool_summary(tcount, out)
 
 
 @njit
@@ -1086,3 +1101,4 @@ def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soi
     for e in range(n):
         vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_scale, soil_table, gv,
                          tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk, backup)
+    return _pool_summary(tcount, out)
