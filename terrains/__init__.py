@@ -1,6 +1,8 @@
-"""Terrains and soils for tracked-env.  This first version holds the simulator's minimal terrain (flat
-homogeneous soil, rigid pavement, the six-obstacle validation course) and the named soils."""
+"""Terrains and soils for tracked-env: grids, soil tables, tiled multi-pass state, generators, presets,
+the train/test sampler, I/O and plots."""
+from terrains.presets import PRESETS, TerrainConfig, TerrainSampler, iso8608, make, start_pose
 from terrains.soils import SOILS, get_soil
 from terrains.terrain import MultiPassState, Terrain
 
-__all__ = ["SOILS", "get_soil", "Terrain", "MultiPassState"]
+__all__ = ["SOILS", "get_soil", "Terrain", "MultiPassState", "PRESETS", "TerrainConfig", "TerrainSampler",
+           "make", "iso8608", "start_pose"]

@@ -29,8 +29,39 @@ def obstacle_profile(x: np.ndarray, starts: list[float], height_m: float, length
     return h
 
 
+def upsample(coarse: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Bilinear interpolation of a coarse grid spanning the same extent onto ``shape`` nodes."""
+    cx, cy = coarse.shape
+    fx = np.linspace(0, cx - 1, shape[0])
+    fy = np.linspace(0, cy - 1, shape[1])
+    i = np.minimum(fx.astype(int), cx - 2)
+    j = np.minimum(fy.astype(int), cy - 2)
+    tx = (fx - i)[:, None]
+    ty = (fy - j)[None, :]
+    c00 = coarse[np.ix_(i, j)]
+    c10 = coarse[np.ix_(i + 1, j)]
+    c01 = coarse[np.ix_(i, j + 1)]
+    c11 = coarse[np.ix_(i + 1, j + 1)]
+    return (1 - tx) * (1 - ty) * c00 + tx * (1 - ty) * c10 + (1 - tx) * ty * c01 + tx * ty * c11
+
+
+def _coarse_shape(shape: tuple[int, int], cell_m: float, coarse_m: float) -> tuple[int, int]:
+    f = max(1, int(coarse_m / cell_m))
+    return (max(2, (shape[0] - 1) // f + 1), max(2, (shape[1] - 1) // f + 1))
+
+
 def smooth_field(shape: tuple[int, int], cell_m: float, corr_m: float, rng: np.random.Generator) -> np.ndarray:
-    """A zero-mean, unit-variance Gaussian random field with Gaussian correlation of length ``corr_m`` (FFT)."""
+    """A zero-mean, unit-variance Gaussian random field with Gaussian correlation of length ``corr_m``.
+
+    Drawn by FFT on a grid of corr_m / 8 (a smooth field needs no finer one) and interpolated to ``shape``."""
+    cs = _coarse_shape(shape, cell_m, corr_m / 8.0)
+    if cs != tuple(shape):
+        ccell = cell_m * (shape[0] - 1) / (cs[0] - 1)
+        return upsample(_smooth_field_direct(cs, ccell, corr_m, rng), shape)
+    return _smooth_field_direct(shape, cell_m, corr_m, rng)
+
+
+def _smooth_field_direct(shape, cell_m, corr_m, rng):
     nx, ny = shape
     kx = np.fft.fftfreq(nx, d=cell_m)
     ky = np.fft.rfftfreq(ny, d=cell_m)
@@ -44,7 +75,19 @@ def smooth_field(shape: tuple[int, int], cell_m: float, corr_m: float, rng: np.r
 
 def hills(X: np.ndarray, Y: np.ndarray, rng: np.random.Generator, n: int, height_m: float,
           radius_m: tuple[float, float]) -> np.ndarray:
-    """Sum of ``n`` Gaussian hills (and hollows) of random position, radius and sign."""
+    """Sum of ``n`` Gaussian hills (and hollows) of random position, radius and sign (evaluated on a grid of
+    a tenth of the smallest radius, interpolated)."""
+    cell = float(X[1, 0] - X[0, 0]) if X.shape[0] > 1 else 1.0
+    cs = _coarse_shape(X.shape, cell, radius_m[0] / 10.0)
+    if cs != X.shape:
+        xc = np.linspace(X[0, 0], X[-1, 0], cs[0])
+        yc = np.linspace(Y[0, 0], Y[0, -1], cs[1])
+        Xc, Yc = np.meshgrid(xc, yc, indexing="ij")
+        return upsample(_hills_direct(Xc, Yc, rng, n, height_m, radius_m), X.shape)
+    return _hills_direct(X, Y, rng, n, height_m, radius_m)
+
+
+def _hills_direct(X, Y, rng, n, height_m, radius_m):
     h = np.zeros_like(X)
     x0, x1, y0, y1 = X.min(), X.max(), Y.min(), Y.max()
     for _ in range(n):

@@ -205,11 +205,15 @@ class Terrain:
             raise ValueError(f"Terrain.origin = {origin!r} must be two numbers [m]") from None
         if not (math.isfinite(ox) and math.isfinite(oy)):
             raise ValueError(f"Terrain.origin = {origin!r} must be finite [m]")
-        self.elevation = elevation
+        if len(self.soils) > 127:
+            raise ValueError(f"Terrain.soils: {len(self.soils)} soils, at most 127")
+        # compact, fixed dtypes (one compiled kernel for every terrain): a 200 m x 20 m strip at 5 cm cells
+        # costs 6.4 + 1.6 + 6.4 MB, shared read-only by every vehicle on it
+        self.elevation = np.ascontiguousarray(elevation, dtype=np.float32)
         self.elevation.flags.writeable = False
-        self.soil_index = soil_index.astype(np.int64)
+        self.soil_index = np.ascontiguousarray(soil_index, dtype=np.int8)
         self.soil_index.flags.writeable = False
-        self.soil_scale = soil_scale
+        self.soil_scale = np.ascontiguousarray(soil_scale, dtype=np.float32)
         self.soil_scale.flags.writeable = False
         self.cell_m = float(cell_m)
         self.origin = (ox, oy)
@@ -224,7 +228,7 @@ class Terrain:
         self.course_closed = bool(course_closed)
         self.base_rut = None
         if base_rut is not None:
-            base_rut = np.asarray(base_rut, dtype=np.float64)
+            base_rut = np.asarray(base_rut, dtype=np.float32)
             _check_grid("base_rut", base_rut, shape)
             if base_rut.min() < 0:
                 raise ValueError("Terrain.base_rut must be >= 0 [m]")
@@ -255,6 +259,12 @@ class Terrain:
         return self.elevation.shape
 
     @property
+    def nbytes(self) -> int:
+        """Memory of the shared base grids [bytes]."""
+        extra = self.base_rut.nbytes if self.base_rut is not None else 0
+        return int(self.elevation.nbytes + self.soil_index.nbytes + self.soil_scale.nbytes + extra)
+
+    @property
     def bounds(self) -> tuple[float, float, float, float]:
         """x_min, x_max, y_min, y_max [m]."""
         nx, ny = self.shape
@@ -281,8 +291,8 @@ class Terrain:
         """Original surface height at (x, y), bilinear [m]."""
         i, j, tx, ty = self._cell(x, y)
         g = self.elevation
-        return float((1 - tx) * (1 - ty) * g[i, j] + tx * (1 - ty) * g[i + 1, j]
-                     + (1 - tx) * ty * g[i, j + 1] + tx * ty * g[i + 1, j + 1])
+        return float((1 - tx) * (1 - ty) * float(g[i, j]) + tx * (1 - ty) * float(g[i + 1, j])
+                     + (1 - tx) * ty * float(g[i, j + 1]) + tx * ty * float(g[i + 1, j + 1]))
 
     def rut_at(self, x: float, y: float, state: MultiPassState | None = None) -> float:
         """Plastic sinkage of ``state`` (default: the terrain's) at (x, y), bilinear [m]."""
