@@ -16,6 +16,7 @@ from tracked_env.sim.layout import (C_MODE, C_SPEED, C_SPROCKET, N_CMD, N_OUT, N
 from tracked_env.sim.step import step_batch, step_serial
 
 DT_DEFAULT = 1e-3  # [s]; see README "Integration": stable on rigid pavement and on the softest soil
+CHUNK = 200        # substeps per kernel call at most: the tile pools are checked (and grown) between calls
 
 
 def initial_state(vp: VehicleParams, x: float, y: float, z_ground: float, yaw: float = 0.0,
@@ -107,8 +108,6 @@ class Simulator:
         states = [self.state_of(e).copy() for e in range(self.n_envs)]
         self._alloc_state(states, 2 * cap)
         self._bind_terrain_state()
-        self.out[:, layout.O_STATUS] = (self.out[:, layout.O_STATUS].astype(np.int64)
-                                        & ~layout.STATUS_STATE_FULL)
 
     def reset_state(self, env: int = 0) -> None:
         """Vehicle ``env``'s soil memory back to the terrain's base state."""
@@ -145,11 +144,16 @@ class Simulator:
             self.cmd[...] = commands
         fn = step_serial if self.n_envs == 1 else step_batch
         t = self.terrain
-        summary = fn(self.params, self.state, self.cmd, self.dt, int(n_substeps), t.elevation, t.soil_index,
-                     t.soil_scale, t.soil_table, self._gv, self.tmap, self.trut, self.tpmax, self.tcount, self.out,
-                     self.n_newton)
-        if (summary & layout.STATUS_STATE_FULL) or (summary >> 3) >= self._grow_at:
-            self._grow_state()
+        left = int(n_substeps)
+        while left > 0:
+            # chunks of at most CHUNK substeps: between chunks the tile pools grow before they can fill
+            k = min(left, CHUNK)
+            summary = fn(self.params, self.state, self.cmd, self.dt, k, t.elevation, t.soil_index, t.soil_scale,
+                         t.soil_table, self._gv, self.tmap, self.trut, self.tpmax, self.tcount, self.out,
+                         self.n_newton)
+            if (summary >> 3) >= self._grow_at:
+                self._grow_state()
+            left -= k
         return self.out
 
     # convenience views ---------------------------------------------------------------------------------
@@ -162,8 +166,10 @@ class Simulator:
         raise ValueError(f"unknown field {name!r}; outputs: {sorted(O)}, state: {sorted(S)}")
 
     def status(self, env: int = 0) -> dict[str, bool]:
+        """diverged, off_map, and state_full (some multi-pass writes were dropped: should never happen)."""
         s = int(self.out[env, layout.O_STATUS])
-        return {"diverged": bool(s & STATUS_DIVERGED), "off_map": bool(s & STATUS_OFF_MAP)}
+        return {"diverged": bool(s & STATUS_DIVERGED), "off_map": bool(s & STATUS_OFF_MAP),
+                "state_full": bool(s & layout.STATUS_STATE_FULL)}
 
     def command(self, env: int = 0, speed: float = 0.0, yaw_rate: float = 0.0, mode: int = 0,
                 actuators: np.ndarray | None = None, hold: bool = False, sprocket_speed: float = 0.0,
