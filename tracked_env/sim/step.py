@@ -516,7 +516,8 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
                 if not rig_:
                     keq_ *= soil_scale[ni, nj]     # per-node scatter of the Bekker moduli
                 d = h - tmp3[2]
-                rr = 0.0 if rig_ else tile_bilinear(tmap, trut, gi, gj, tx, ty)
+                # above the original surface a node cannot touch the soil (ruts only lower it): no rut lookup
+                rr = 0.0 if (rig_ or d <= 0.0) else tile_bilinear(tmap, trut, gi, gj, tx, ty)
                 ND[SOIL, nidx] = sk
                 ND[DLT, nidx] = d
                 ND[RUT, nidx] = rr
