@@ -307,6 +307,7 @@ _P_FIELDS = [
     ("f_act_max", 1), ("act_tau", 1),
     ("tq_max", 1), ("kp", 1), ("ki", 1), ("eng_w", 5), ("eng_t", 5), ("gear", 5), ("eta", 1),
     ("seat", 3), ("ground_z", 1), ("drag", 1),
+    ("iso_sos", 144),        # ISO 2631-1 biquads [axis 6, section 4, b0 b1 b2 1 a1 a2] at the sim rate
 ]
 P_OFF: dict[str, int] = {}
 _o = 0
@@ -352,8 +353,21 @@ def tensioner_static_force(vp: VehicleParams) -> float:
     return float(-pull @ g["tensioner_dir"])
 
 
-def pack_vehicle(vp: VehicleParams) -> np.ndarray:
-    """The flat float64 parameter vector the kernels read (layout ``P_OFF``)."""
+def iso_sos_block(dt: float) -> np.ndarray:
+    """ISO 2631-1 filters of the six seat axes (x, y: Wd; z: Wk; roll, pitch, yaw: We) at rate 1/dt, padded
+    with pass-through sections to (6, 4, 6)."""
+    from tracked_env.comfort import AXES, AXIS_WEIGHTING, sos
+    blk = np.zeros((6, 4, 6))
+    blk[:, :, 0] = 1.0
+    blk[:, :, 3] = 1.0
+    for a, ax in enumerate(AXES):
+        c = sos(AXIS_WEIGHTING[ax], 1.0 / dt)
+        blk[a, :c.shape[0]] = c
+    return blk
+
+
+def pack_vehicle(vp: VehicleParams, dt: float = 1e-3) -> np.ndarray:
+    """The flat float64 parameter vector the kernels read (layout ``P_OFF``) for the simulator step dt."""
     p = np.zeros(N_PARAMS)
     g = wheel_geometry(vp)
 
@@ -411,4 +425,5 @@ def pack_vehicle(vp: VehicleParams) -> np.ndarray:
     put("seat", vp.seat_position)
     put("ground_z", vp.ground_z)
     put("drag", 0.5 * vp.air_density * vp.drag_area)
+    put("iso_sos", iso_sos_block(dt))
     return p

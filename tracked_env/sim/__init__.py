@@ -69,7 +69,7 @@ class Simulator:
         self.n_envs = int(n_envs)
         self.dt = float(dt)
         self.n_newton = int(n_newton)
-        self.params = np.stack([pack_vehicle(v) for v in vehicles])
+        self.params = np.stack([pack_vehicle(v, self.dt) for v in vehicles])
         assert self.params.shape == (n_envs, N_PARAMS)
         self.state = np.zeros((n_envs, N_STATE))
         self.cmd = np.zeros((n_envs, N_CMD))

@@ -41,6 +41,7 @@ _STATE = [
     ("u", 32),         # catenary offsets [side, span, 4] along the span normal [m]
     ("j", 2 * N_NODES * 2),      # shear displacement [side, node, (along track, lateral)] [m]
     ("delta_prev", 2 * N_NODES),  # previous sinkage of each node [side, node] [m]
+    ("iso_z", 48),     # ISO 2631 filter states [axis (x, y, z, roll, pitch, yaw), biquad 4, 2]
 ]
 S: dict[str, slice] = {}
 _o = 0
@@ -98,6 +99,15 @@ _OUT = [
     ("stop_force", 1),      # sum of bump/rebound stop forces this step [N]
     ("act_power", 1),       # sum |F v| of the actuators [W]
     ("forward_speed", 1),   # hull speed along the heading [m/s]
+    # accumulated over the substeps of one kernel call (one control step), not cleared per substep:
+    ("iso_aw", 6),          # ISO-weighted seat acceleration at the last substep: x, y (Wd), z (Wk) [m/s^2],
+                            # roll, pitch, yaw (We) [rad/s^2]
+    ("iso_ms", 6),          # mean of the squared weighted values over the call
+    ("iso_q4", 6),          # sum of aw^4 dt over the call (for VDV)
+    ("iso_peak", 6),        # max |aw| over the call
+    ("act_energy", 1),      # sum |F v| dt of the actuators over the call [J]
+    ("stop_impulse", 1),    # sum of stop forces dt over the call [N s]
+    ("call_time", 1),       # simulated time of the call [s]
 ]
 O: dict[str, slice] = {}
 _o = 0
@@ -125,6 +135,15 @@ O_TORQUE = O["drive_torque"].start
 O_STOPF = O["stop_force"].start
 O_ACTP = O["act_power"].start
 O_FWD = O["forward_speed"].start
+O_ACC = O["iso_aw"].start     # first accumulator: outputs from here on persist over the substeps of a call
+O_ISO_AW = O["iso_aw"].start
+O_ISO_MS = O["iso_ms"].start
+O_ISO_Q4 = O["iso_q4"].start
+O_ISO_PEAK = O["iso_peak"].start
+O_ACT_E = O["act_energy"].start
+O_STOP_I = O["stop_impulse"].start
+O_CALL_T = O["call_time"].start
+S_ISO = S["iso_z"].start
 STATUS_DIVERGED = 1
 STATUS_OFF_MAP = 2
 STATUS_STATE_FULL = 4   # the multi-pass state pool was full: some rut writes were dropped (the owner grows it)

@@ -77,6 +77,7 @@ P_ETA = P_OFF["eta"]
 P_SEAT = P_OFF["seat"]
 P_GZ = P_OFF["ground_z"]
 P_DRAG = P_OFF["drag"]
+P_ISO = P_OFF["iso_sos"]
 
 N_NODES = L.N_NODES
 V_LIMIT = 100.0      # |v| [m/s] beyond which a vehicle counts as diverged
@@ -309,12 +310,14 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
     sx = prm[P_SPR]
     sz = prm[P_SPR + 1]
     alen = prm[P_AL]
+    for a in range(L.O_ACC, L.N_OUT):
+        out[a] = 0.0
     for _sub in range(n_sub):
         if status & L.STATUS_DIVERGED:
             break
         for a in range(L.N_STATE):
             backup[a] = st[a]
-        for a in range(L.N_OUT):
+        for a in range(L.O_ACC):
             out[a] = 0.0
         # zero the accumulators of the work buffer (the per-node block ND is written before it is read)
         for a in range(W_ND):
@@ -994,6 +997,26 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
         out[L.O_SEAT + 2] = Ab2 + (al0 * s1 - al1 * s0) + (om[0] * oy - om[1] * ox)
         out[L.O_STOPF] = stop_force
         out[L.O_ACTP] = act_power
+        # ISO 2631-1 weighting of the seat accelerations at the simulator rate (streaming biquads)
+        for ax in range(6):
+            xin = out[L.O_SEAT + ax] if ax < 3 else out[L.O_ALPHA + ax - 3]
+            yv = xin
+            for k in range(4):
+                c = P_ISO + ax * 24 + k * 6
+                zi = L.S_ISO + ax * 8 + k * 2
+                o_ = prm[c] * yv + st[zi]
+                st[zi] = prm[c + 1] * yv - prm[c + 4] * o_ + st[zi + 1]
+                st[zi + 1] = prm[c + 2] * yv - prm[c + 5] * o_
+                yv = o_
+            out[L.O_ISO_AW + ax] = yv
+            y2 = yv * yv
+            out[L.O_ISO_MS + ax] += y2 / n_sub
+            out[L.O_ISO_Q4 + ax] += y2 * y2 * dt
+            if abs(yv) > out[L.O_ISO_PEAK + ax]:
+                out[L.O_ISO_PEAK + ax] = abs(yv)
+        out[L.O_ACT_E] += act_power * dt
+        out[L.O_STOP_I] += stop_force * dt
+        out[L.O_CALL_T] += dt
 
         # ---- integrate (semi-implicit Euler) ---------------------------------------------------------------
         vel[0] += aw0 * dt
