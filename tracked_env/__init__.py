@@ -1,5 +1,14 @@
-"""tracked-env: a tracked vehicle on deformable soil, for active-suspension research."""
+"""tracked-env: a tracked vehicle on deformable soil, for active-suspension research.
+
+``import tracked_env`` registers ``TrackedVehicle-v0`` with Gymnasium (``gymnasium.make("TrackedVehicle-v0")``;
+``gymnasium.make("tracked_env:TrackedVehicle-v0")`` imports this module itself).
+"""
+import gymnasium as gym
+
 from tracked_env.params import SoilParams, VehicleParams
 
 __version__ = "0.1.0"
 __all__ = ["SoilParams", "VehicleParams", "__version__"]
+
+if "TrackedVehicle-v0" not in gym.registry:
+    gym.register(id="TrackedVehicle-v0", entry_point="tracked_env.env:TrackedVehicleEnv")
