@@ -1,46 +1,434 @@
-"""tracked-env command line.
+"""tracked-env: train active-suspension policies, evaluate controllers, reproduce the passive-vs-active study.
 
-    python train.py validate [--json FILE]      the simulator against Bekker / Wong (README table)
-    python train.py obstacle [--out DIR]        the rigid street with six obstacles: pitch plot + JSON
+    python train.py compare --out out/compare          the headless passive / skyhook / SB3 comparison
+    python train.py train --algo SAC --timesteps 200000 --out runs/sac
+    python train.py evaluate --controllers passive skyhook sb3:agents/pretrained/sac --out out/eval
+    python train.py validate                            the simulator against Bekker / Wong
+    python train.py obstacle --out out/obstacle         the six-obstacle rigid street, pitch plot
 
-Training (PPO/SAC/TD3), evaluation and the passive-vs-active comparison join this script with the env
-and training issues; until then these are the simulator's jobs.
+Every subcommand's arguments are one typed dataclass below; ``python train.py SUBCOMMAND --help`` lists them.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
+import os
 import sys
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
+
+TRAIN_PRESETS = ("sandy_loam", "mixed_offroad", "driving_area", "rigid_rough", "snow")
+COMPARE_PRESETS = ("driving_area", "sandy_loam", "mixed_offroad")
+PRETRAINED = Path(__file__).resolve().parent / "agents" / "pretrained" / "sac"
+
+
+def h(text: str, **kw):
+    """A dataclass field with its help text."""
+    return field(metadata={"help": text}, **kw)
+
+
+@dataclass
+class TrainArgs:
+    algo: str = h("SB3 algorithm: PPO, SAC or TD3", default="SAC")
+    timesteps: int = h("environment steps to train for", default=200_000)
+    n_envs: int = h("parallel environments (0: the value in agents/hyperparams.yml)", default=0)
+    seed: int = h("random seed (policy, environments, terrain train stream)", default=0)
+    terrain: list = h("terrain presets to train on (one drawn per episode, train seed stream)",
+                      default_factory=lambda: list(TRAIN_PRESETS))
+    episode_seconds: float = h("episode length [s]", default=20.0)
+    target_speed: float = h("driving speed [m/s]", default=5.0)
+    out: str = h("output folder (model.zip, vecnormalize.pkl, checkpoints/, tb/, eval/)", default="runs/sac")
+    eval_freq: int = h("evaluate on held-out (test stream) terrains every this many steps (0: never)", default=20_000)
+    eval_episodes: int = h("episodes per evaluation", default=4)
+    checkpoint_freq: int = h("save a checkpoint every this many steps (0: never)", default=20_000)
+    resume: str = h("checkpoint .zip to resume from (its vecnormalize and replay buffer beside it)", default="")
+    progress: bool = h("show a progress bar", default=True)
+    max_minutes: float = h("stop (and save) after this much wall time [min] (0: no limit)", default=0.0)
+
+
+@dataclass
+class EvalArgs:
+    controllers: list = h("controllers: passive, skyhook, skyhook_modal, sb3:FOLDER (a train.py output)",
+                          default_factory=lambda: ["passive", "skyhook", f"sb3:{PRETRAINED}"])
+    terrain: list = h("terrain presets (test seed stream: never the training draws)",
+                      default_factory=lambda: list(COMPARE_PRESETS))
+    episodes: int = h("episodes per preset and controller (the same terrain draws for every controller)", default=4)
+    episode_seconds: float = h("episode length [s]", default=20.0)
+    target_speed: float = h("driving speed [m/s]", default=5.0)
+    seed: int = h("seed of the test terrain draws", default=1000)
+    out: str = h("output folder", default="out/eval")
+
+
+@dataclass
+class CompareArgs(EvalArgs):
+    train: bool = h("train a fresh SAC policy first (with --timesteps) instead of the shipped one", default=False)
+    timesteps: int = h("training steps when --train is given", default=100_000)
+    out: str = h("output folder: summary.json, report.md, PNG figures", default="out/compare")
+
+
+@dataclass
+class ValidateArgs:
+    json: str = h("also write the numbers to this JSON file", default="")
+
+
+@dataclass
+class ObstacleArgs:
+    out: str = h("output folder", default="out/obstacle")
+    speed: float = h("commanded speed [m/s], 0.5..20", default=3.0)
+
+
+def _add(parser: argparse.ArgumentParser, cls) -> None:
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        helptext = f"{f.metadata.get('help', '')} (default: {default})"
+        name = "--" + f.name.replace("_", "-")
+        if isinstance(default, bool):
+            parser.add_argument(name, dest=f.name, action=argparse.BooleanOptionalAction, default=default,
+                                help=helptext)
+        elif isinstance(default, list):
+            parser.add_argument(name, dest=f.name, nargs="+", default=default, help=helptext)
+        else:
+            parser.add_argument(name, dest=f.name, type=type(default), default=default, help=helptext)
+
+
+def _fail(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+# ---- environments -----------------------------------------------------------------------------------------
+def make_env(terrain, split: str, seed: int, episode_seconds: float, target_speed: float):
+    """A thunk building one monitored TrackedVehicle-v0 with episode metrics."""
+    def thunk():
+        import gymnasium as gym
+        from stable_baselines3.common.monitor import Monitor
+        import tracked_env  # noqa: F401
+        from tracked_env.wrappers import EpisodeMetrics
+        env = gym.make("TrackedVehicle-v0", terrain=list(terrain), split=split, terrain_seed=seed,
+                       episode_seconds=episode_seconds, target_speed=target_speed)
+        return Monitor(EpisodeMetrics(env))
+    return thunk
+
+
+# ---- training ------------------------------------------------------------------------------------------------
+def _hyperparams(algo: str) -> dict:
+    import yaml
+    with open(Path(__file__).resolve().parent / "agents" / "hyperparams.yml") as f:
+        hp = yaml.safe_load(f)
+    return dict(hp[algo])
+
+
+def train(a: TrainArgs) -> int:
+    from agents.sb3 import ALGOS, algo_class
+    a.algo = a.algo.upper()
+    if a.algo not in ALGOS:
+        return _fail(f"--algo {a.algo!r} is not supported; valid: {list(ALGOS)}")
+    from terrains import PRESETS
+    for p in a.terrain:
+        if p not in PRESETS:
+            return _fail(f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}")
+    if a.timesteps < 1:
+        return _fail(f"--timesteps {a.timesteps} must be >= 1")
+    if a.resume and not Path(a.resume).exists():
+        return _fail(f"--resume {a.resume!r}: no such checkpoint")
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    torch.set_num_threads(max(1, (os.cpu_count() or 2) // 2))
+    hp = _hyperparams(a.algo)
+    n_envs = a.n_envs or int(hp.pop("n_envs", 1))
+    hp.pop("n_envs", None)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    venv = DummyVecEnv([make_env(a.terrain, "train", a.seed + i, a.episode_seconds, a.target_speed)
+                        for i in range(n_envs)])
+    venv.seed(a.seed)
+    ckpt_dir = out / "checkpoints"
+    if a.resume:
+        rz = Path(a.resume)
+        vn = rz.with_name(rz.name.replace(".zip", "").replace("model", "vecnormalize") + ".pkl")
+        vn_alt = rz.parent / rz.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+        vn_path = vn if vn.exists() else vn_alt
+        venv = VecNormalize.load(str(vn_path), venv) if vn_path.exists() else VecNormalize(venv)
+        model = algo_class(a.algo).load(str(rz), env=venv, device="cpu")
+        rb = rz.parent / rz.name.replace("rl_model_", "rl_model_replay_buffer_").replace(".zip", ".pkl")
+        if hasattr(model, "load_replay_buffer") and rb.exists():
+            model.load_replay_buffer(str(rb))
+        reset = False
+    else:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=hp.get("gamma", 0.99))
+        policy = hp.pop("policy")
+        sigma = hp.pop("action_noise_sigma", None)
+        if sigma is not None:
+            hp["action_noise"] = NormalActionNoise(np.zeros(8), sigma * np.ones(8))
+        tb = str(out / "tb")
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            tb = None
+        model = algo_class(a.algo)(policy, venv, seed=a.seed, verbose=0, device="cpu", tensorboard_log=tb, **hp)
+        reset = True
+
+    class MetricsToTB(BaseCallback):
+        """ISO 2631 episode metrics into the logger (TensorBoard) and a wall-clock budget."""
+        def __init__(self, t_end):
+            super().__init__()
+            self.t_end = t_end
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", []):
+                m = info.get("episode_metrics")
+                if m:
+                    for k in ("a_v", "a_w_z", "a_w_pitch", "a_w_roll", "pitch_rms_rad", "roll_rms_rad"):
+                        self.logger.record_mean(f"iso/{k}", m[k])
+            return not (self.t_end and time.time() > self.t_end)
+
+    cbs = [MetricsToTB(time.time() + 60 * a.max_minutes if a.max_minutes > 0 else 0)]
+    if a.checkpoint_freq > 0:
+        cbs.append(CheckpointCallback(max(1, a.checkpoint_freq // n_envs), str(ckpt_dir), save_vecnormalize=True,
+                                      save_replay_buffer=hasattr(model, "replay_buffer")))
+    if a.eval_freq > 0:
+        eval_env = VecNormalize(DummyVecEnv([make_env(a.terrain, "test", 10_000 + a.seed, a.episode_seconds,
+                                                      a.target_speed)]), training=False, norm_reward=False)
+        cbs.append(EvalCallback(eval_env, n_eval_episodes=a.eval_episodes, eval_freq=max(1, a.eval_freq // n_envs),
+                                best_model_save_path=str(out / "eval"), log_path=str(out / "eval"),
+                                deterministic=True, verbose=0))
+    t0 = time.time()
+    try:
+        model.learn(total_timesteps=a.timesteps, callback=CallbackList(cbs), reset_num_timesteps=reset,
+                    progress_bar=a.progress, tb_log_name=a.algo)
+    except KeyboardInterrupt:
+        print("interrupted: saving the model as it is", file=sys.stderr)
+    _save(model, venv, out, a)
+    print(f"trained {a.algo} for {model.num_timesteps} steps in {time.time() - t0:.0f} s; saved {out / 'model.zip'}")
+    return 0
+
+
+def _save(model, venv, out: Path, a: TrainArgs) -> None:
+    """model.zip, vecnormalize.pkl, algo.txt and train_config.json, each written atomically."""
+    from tracked_env.io_util import atomic_write_text
+    tmp = out / ".tmp-model.zip"
+    model.save(str(tmp))
+    os.replace(tmp, out / "model.zip")
+    tmpv = out / ".tmp-vecnormalize.pkl"
+    venv.save(str(tmpv))
+    os.replace(tmpv, out / "vecnormalize.pkl")
+    atomic_write_text(str(out / "algo.txt"), a.algo + "\n")
+    atomic_write_text(str(out / "train_config.json"), json.dumps(dataclasses.asdict(a), indent=1))
+
+
+# ---- evaluation -------------------------------------------------------------------------------------------
+def load_controller(spec: str):
+    from agents.passive import PassiveController
+    from agents.skyhook import ModalSkyhookController, SkyhookController
+    if spec == "passive":
+        return PassiveController()
+    if spec == "skyhook":
+        return SkyhookController()
+    if spec == "skyhook_modal":
+        return ModalSkyhookController()
+    if spec.startswith("sb3:"):
+        from agents.sb3 import SB3Agent
+        return SB3Agent(spec[4:])
+    raise ValueError(f"controller {spec!r} is not known; valid: passive, skyhook, skyhook_modal, sb3:FOLDER")
+
+
+METRIC_KEYS = {"a_v": "a_v", "a_w_vertical": "a_w_z", "a_w_pitch": "a_w_pitch", "a_w_roll": "a_w_roll",
+               "vdv_vertical": "vdv_z", "pitch_rms_rad": "pitch_rms_rad", "roll_rms_rad": "roll_rms_rad"}
+
+
+def run_episodes(controllers: dict, presets, episodes: int, seed: int, episode_seconds: float,
+                 target_speed: float, record: bool = False):
+    """Every controller on the same held-out terrain draws; rows of per-episode metrics (and traces)."""
+    import gymnasium as gym
+    import tracked_env  # noqa: F401
+    from tracked_env.wrappers import EpisodeMetrics
+    rows, traces = [], {}
+    for preset in presets:
+        for ep in range(episodes):
+            for name, ctl in controllers.items():
+                env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain=preset, split="test",
+                                              terrain_seed=seed, episode_seconds=episode_seconds,
+                                              target_speed=target_speed))
+                obs, _ = env.reset(seed=seed + ep)
+                state, start = None, np.ones((1,), bool)
+                tr = {"t": [], "pitch": [], "roll": [], "az": []}
+                done = False
+                info = {}
+                while not done:
+                    act, state = ctl.predict(obs, state=state, episode_start=start, deterministic=True)
+                    start = np.zeros((1,), bool)
+                    obs, r, term, trunc, info = env.step(act)
+                    done = term or trunc
+                    if record:
+                        tr["t"].append(len(tr["t"]) * info["dt"])
+                        tr["pitch"].append(info["pitch"])
+                        tr["roll"].append(info["roll"])
+                        tr["az"].append(float(obs[7]) * 5.0)
+                m = info["episode_metrics"]
+                row = {"controller": name, "preset": preset, "episode": ep, "terminated": bool(term)}
+                row.update({k: float(m[v]) for k, v in METRIC_KEYS.items()})
+                rows.append(row)
+                if record and ep == 0:
+                    traces[(name, preset)] = tr
+                env.close()
+    return rows, traces
+
+
+def ci95(x: np.ndarray) -> tuple[float, float, float]:
+    from scipy.stats import t
+    x = np.asarray(x, float)
+    m = float(x.mean())
+    if x.size < 2:
+        return m, m, m
+    half = float(t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return m, m - half, m + half
+
+
+def summarize(rows: list, names: list) -> dict:
+    out = {}
+    for name in names:
+        rs = [r for r in rows if r["controller"] == name]
+        out[name] = {}
+        for k in METRIC_KEYS:
+            m, lo, hi = ci95([r[k] for r in rs])
+            out[name][k] = {"mean": m, "ci_low": lo, "ci_high": hi, "n": len(rs)}
+    # improvement over passive, paired by episode: 100 (1 - active / passive)
+    if "passive" in names:
+        base = {(r["preset"], r["episode"]): r for r in rows if r["controller"] == "passive"}
+        for name in names:
+            if name == "passive":
+                continue
+            imp = {}
+            for k in METRIC_KEYS:
+                d = [100.0 * (1.0 - r[k] / base[(r["preset"], r["episode"])][k])
+                     for r in rows if r["controller"] == name and base[(r["preset"], r["episode"])][k] > 0]
+                m, lo, hi = ci95(d) if d else (math.nan,) * 3
+                imp[k] = {"mean": m, "ci_low": lo, "ci_high": hi}
+            out[name]["improvement_vs_passive_percent"] = imp
+    return out
+
+
+def _write_outputs(out: Path, rows: list, summary: dict) -> None:
+    import csv
+    import io
+    from tracked_env.io_util import atomic_write_text
+    out.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(str(out / "episodes.csv"), buf.getvalue())
+    atomic_write_text(str(out / "summary.json"), json.dumps(summary, indent=1))
+    lines = ["| controller | " + " | ".join(METRIC_KEYS) + " |", "|---|" + "---:|" * len(METRIC_KEYS)]
+    for name, s in summary.items():
+        cells = [f"{s[k]['mean']:.3g} [{s[k]['ci_low']:.3g}, {s[k]['ci_high']:.3g}]" for k in METRIC_KEYS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    atomic_write_text(str(out / "table.md"), "\n".join(lines) + "\n")
+
+
+def _check_eval_args(a: EvalArgs) -> str | None:
+    from terrains import PRESETS
+    for p in a.terrain:
+        if p not in PRESETS:
+            return f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}"
+    if a.episodes < 1:
+        return f"--episodes {a.episodes} must be >= 1"
+    if not (a.episode_seconds > 0 and math.isfinite(a.episode_seconds)):
+        return f"--episode-seconds {a.episode_seconds} must be > 0"
+    return None
+
+
+def _load_controllers(specs) -> dict:
+    controllers = {}
+    for spec in specs:
+        c = load_controller(spec)
+        controllers[c.name] = c
+    return controllers
+
+
+def evaluate(a: EvalArgs) -> int:
+    err = _check_eval_args(a)
+    if err:
+        return _fail(err)
+    try:
+        controllers = _load_controllers(a.controllers)
+    except ValueError as e:
+        return _fail(str(e))
+    rows, _ = run_episodes(controllers, a.terrain, a.episodes, a.seed, a.episode_seconds, a.target_speed)
+    summary = summarize(rows, list(controllers))
+    _write_outputs(Path(a.out), rows, summary)
+    print(Path(a.out, "table.md").read_text())
+    return 0
+
+
+def compare(a: CompareArgs) -> int:
+    err = _check_eval_args(a)
+    if err:
+        return _fail(err)
+    specs = list(a.controllers)
+    if a.train:
+        folder = Path(a.out) / "sac"
+        rc = train(TrainArgs(algo="SAC", timesteps=a.timesteps, out=str(folder), progress=False, eval_freq=0,
+                             checkpoint_freq=0, episode_seconds=a.episode_seconds, target_speed=a.target_speed))
+        if rc:
+            return rc
+        specs = [s if not s.startswith("sb3:") else f"sb3:{folder}" for s in specs]
+    try:
+        controllers = _load_controllers(specs)
+    except ValueError as e:
+        return _fail(str(e))
+    t0 = time.time()
+    rows, traces = run_episodes(controllers, a.terrain, a.episodes, a.seed, a.episode_seconds, a.target_speed,
+                                record=True)
+    summary = summarize(rows, list(controllers))
+    out = Path(a.out)
+    _write_outputs(out, rows, summary)
+    from agents.report import write_report
+    write_report(out, summary, traces, a, time.time() - t0)
+    print((out / "report.md").read_text())
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python train.py", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    v = sub.add_parser("validate", help="print the validation table (simulated, analytic, error)")
-    v.add_argument("--json", default=None, help="also write the numbers to this JSON file")
-    o = sub.add_parser("obstacle", help="drive the six-obstacle rigid street; write pitch.png and JSON")
-    o.add_argument("--out", default="out/obstacle", help="output folder (default: out/obstacle)")
-    o.add_argument("--speed", type=float, default=3.0, help="commanded speed [m/s], 0.5..20 (default 3)")
-    a = ap.parse_args(argv)
-    if a.cmd == "validate":
+    for name, cls, text in (("train", TrainArgs, "train an SB3 policy"),
+                            ("evaluate", EvalArgs, "controllers x held-out terrains -> CSV, JSON, Markdown"),
+                            ("compare", CompareArgs, "the passive-vs-active comparison with report and figures"),
+                            ("validate", ValidateArgs, "the simulator against Bekker / Wong"),
+                            ("obstacle", ObstacleArgs, "the six-obstacle rigid street")):
+        _add(sub.add_parser(name, help=text, description=(cls.__doc__ or text)), cls)
+    ns = ap.parse_args(argv)
+    kw = {k: v for k, v in vars(ns).items() if k != "cmd"}
+    if ns.cmd == "train":
+        return train(TrainArgs(**kw))
+    if ns.cmd == "evaluate":
+        return evaluate(EvalArgs(**kw))
+    if ns.cmd == "compare":
+        return compare(CompareArgs(**kw))
+    if ns.cmd == "validate":
         from tracked_env.validate import main as vmain
-        return vmain([] if a.json is None else ["--json", a.json])
+        return vmain(["--json", ns.json] if ns.json else [])
     from tracked_env import scenarios
     from tracked_env.io_util import atomic_write_text
     from tracked_env.plots import pitch_plot
     try:
-        r = scenarios.obstacle_course(speed_mps=a.speed)
+        r = scenarios.obstacle_course(speed_mps=ns.speed)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    out = Path(a.out)
+        return _fail(str(e))
+    out = Path(ns.out)
     png = pitch_plot(r, out / "pitch.png")
     atomic_write_text(str(out / "obstacle_course.json"), json.dumps(r))
-    import numpy as np
     p = np.degrees(r["pitch_rad"])
-    print(f"obstacle course at {a.speed} m/s: pitch {p.min():+.1f} .. {p.max():+.1f} deg, "
+    print(f"obstacle course at {ns.speed} m/s: pitch {p.min():+.1f} .. {p.max():+.1f} deg, "
           f"diverged={r['diverged']}; wrote {png} and {out / 'obstacle_course.json'}")
     return 0
 

@@ -123,14 +123,22 @@ class TrackedVehicleEnv(gym.Env):
         if split not in ("train", "test"):
             raise ValueError(f"TrackedVehicleEnv.split = {split!r}; valid: 'train', 'test'")
         if isinstance(terrain, Terrain):
-            self._fixed_terrain, self.sampler = terrain, None
+            self._fixed_terrain, self.sampler, self.samplers = terrain, None, []
         elif isinstance(terrain, TerrainSampler):
             self._fixed_terrain, self.sampler = None, terrain
-        elif isinstance(terrain, (str, TerrainConfig)):
-            if isinstance(terrain, str) and terrain not in PRESETS:
-                raise ValueError(f"TrackedVehicleEnv.terrain = {terrain!r} is not a preset; valid: {sorted(PRESETS)}")
+            self.samplers = [terrain]
+        elif isinstance(terrain, (str, TerrainConfig)) or (isinstance(terrain, (list, tuple)) and terrain):
+            names = list(terrain) if isinstance(terrain, (list, tuple)) else [terrain]
+            for nm in names:
+                if isinstance(nm, str) and nm not in PRESETS:
+                    raise ValueError(f"TrackedVehicleEnv.terrain = {nm!r} is not a preset; valid: {sorted(PRESETS)}")
+                if not isinstance(nm, (str, TerrainConfig)):
+                    raise ValueError(f"TrackedVehicleEnv.terrain list entries must be preset names or "
+                                     f"TerrainConfig, got {type(nm).__name__}")
             self._fixed_terrain = None
-            self.sampler = TerrainSampler(terrain, seed=int(terrain_seed), split=split)
+            # one seed stream per preset of the list; each episode picks a preset with np_random
+            self.samplers = [TerrainSampler(nm, seed=int(terrain_seed), split=split) for nm in names]
+            self.sampler = self.samplers[0]
         else:
             raise ValueError("TrackedVehicleEnv.terrain must be a preset name, a TerrainConfig, a TerrainSampler "
                              f"or a Terrain, got {type(terrain).__name__}")
@@ -160,7 +168,8 @@ class TrackedVehicleEnv(gym.Env):
         elif self._fixed_terrain is not None:
             self.terrain = self._fixed_terrain
         else:
-            self.terrain = self.sampler.sample(int(self.np_random.integers(2 ** 31)))
+            k = int(self.np_random.integers(len(self.samplers))) if len(self.samplers) > 1 else 0
+            self.terrain = self.samplers[k].sample(int(self.np_random.integers(2 ** 31)))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

@@ -1,0 +1,38 @@
+# rl-zoo3-style hyperparameters for TrackedVehicle-v0 (SB3 names).  How they were found: SB3/rl-zoo3
+# defaults for continuous control (HalfCheetah/Walker2d entries), then a short sweep on the training
+# terrains: learning rate 3e-4 vs 1e-3 (SAC, 100k steps: 3e-4 better), net 256x256 vs 64x64 (SAC: 256x256),
+# PPO n_steps 1024 x 4 envs.  The shipped policy is SAC with these values; see README "Training".
+SAC:
+  policy: MlpPolicy
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 1
+  gamma: 0.98
+  tau: 0.01
+  policy_kwargs: {net_arch: [256, 256]}
+  n_envs: 1
+TD3:
+  policy: MlpPolicy
+  learning_rate: 3.0e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.98
+  action_noise_sigma: 0.1
+  policy_kwargs: {net_arch: [256, 256]}
+  n_envs: 1
+PPO:
+  policy: MlpPolicy
+  learning_rate: 3.0e-4
+  n_steps: 1024
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: {pi: [128, 128], vf: [128, 128]}}
+  n_envs: 4

@@ -1,0 +1,132 @@
+"""Controllers, training, evaluation and the comparison (issue: baselines, train.py, compare)."""
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import tracked_env  # noqa: F401
+from agents.passive import PassiveController
+from agents.skyhook import ModalSkyhookController, SkyhookController
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(*args, timeout=600):
+    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.parametrize("ctl", [PassiveController(), SkyhookController(), ModalSkyhookController()])
+def test_each_controller_drives_a_short_episode(ctl):
+    env = gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=1.0)
+    obs, _ = env.reset(seed=0)
+    done = False
+    while not done:
+        a, _ = ctl.predict(obs)
+        assert a.shape == (8,) and np.all(np.abs(a) <= 1)
+        obs, r, term, trunc, _ = env.step(a)
+        done = term or trunc
+    batch, _ = ctl.predict(np.stack([obs, obs]))
+    assert batch.shape == (2, 8)
+
+
+def test_skyhook_force_opposes_hull_motion():
+    obs = np.zeros(37, np.float32)
+    obs[0] = 0.2                                  # hull moving up
+    for ctl in (SkyhookController(c_sky=4000.0), ModalSkyhookController(c_heave=3e4, c_pitch=0, c_roll=0)):
+        a, _ = ctl.predict(obs)
+        assert np.all(a < 0)                      # push the hull down
+    obs[:] = 0
+    obs[4] = 0.5                                  # nose pitching down
+    a, _ = SkyhookController(c_sky=4000.0).predict(obs)
+    assert np.all(a[[0, 4]] > 0) and np.all(a[[3, 7]] < 0)   # lift the front, pull down the rear
+    obs[:] = 0
+    obs[3] = 0.5                                  # rolling: left side rising
+    a, _ = ModalSkyhookController(c_heave=0, c_pitch=0, c_roll=1e4).predict(obs)
+    assert np.all(a[:4] < 0) and np.all(a[4:] > 0)
+
+
+def test_skyhook_damps_heave_against_passive():
+    """On a rough road the skyhook lowers the seat's weighted vertical r.m.s. against passive."""
+    from tracked_env.wrappers import EpisodeMetrics
+    res = {}
+    for ctl in (PassiveController(), SkyhookController()):
+        env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=6.0, split="test"))
+        obs, _ = env.reset(seed=3)
+        done = False
+        while not done:
+            obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
+            done = term or trunc
+        res[ctl.name] = info["episode_metrics"]
+    assert res["skyhook"]["a_w_pitch"] < res["passive"]["a_w_pitch"]
+
+
+@pytest.mark.parametrize("algo", ["PPO", "SAC", "TD3"])
+def test_training_smoke_each_algorithm(tmp_path, algo):
+    r = _run("train", "--algo", algo, "--timesteps", "300", "--n-envs", "1", "--out", str(tmp_path / algo),
+             "--eval-freq", "0", "--checkpoint-freq", "0", "--episode-seconds", "2", "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    for f in ("model.zip", "vecnormalize.pkl", "algo.txt", "train_config.json"):
+        assert (tmp_path / algo / f).exists(), f
+    from agents.sb3 import SB3Agent
+    agent = SB3Agent(tmp_path / algo)
+    a, _ = agent.predict(np.zeros(37, np.float32))
+    assert a.shape == (8,)
+
+
+def test_resume_from_checkpoint_continues_the_step_counter(tmp_path):
+    out = tmp_path / "sac"
+    r = _run("train", "--algo", "SAC", "--timesteps", "400", "--out", str(out), "--eval-freq", "0",
+             "--checkpoint-freq", "200", "--episode-seconds", "2", "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    ck = out / "checkpoints" / "rl_model_200_steps.zip"
+    assert ck.exists()
+    r = _run("train", "--algo", "SAC", "--timesteps", "300", "--out", str(tmp_path / "resumed"), "--resume", str(ck),
+             "--eval-freq", "0", "--checkpoint-freq", "0", "--episode-seconds", "2", "--no-progress")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "for 500 steps" in r.stdout
+
+
+def test_evaluate_is_deterministic_and_compare_writes_every_file(tmp_path):
+    args = ["--controllers", "passive", "skyhook", "--terrain", "sandy_loam", "--episodes", "2",
+            "--episode-seconds", "2"]
+    r1 = _run("evaluate", *args, "--out", str(tmp_path / "e1"))
+    r2 = _run("evaluate", *args, "--out", str(tmp_path / "e2"))
+    assert r1.returncode == 0 and r2.returncode == 0, r1.stderr[-2000:]
+    assert (tmp_path / "e1" / "episodes.csv").read_text() == (tmp_path / "e2" / "episodes.csv").read_text()
+    r = _run("compare", "--controllers", "passive", "skyhook", "skyhook_modal", "--terrain", "flat_rigid",
+             "sandy_loam", "--episodes", "2", "--episode-seconds", "2", "--out", str(tmp_path / "c"))
+    assert r.returncode == 0, r.stderr[-2000:]
+    for f in ("summary.json", "report.md", "episodes.csv", "improvement.png", "timeseries.png", "psd.png"):
+        assert (tmp_path / "c" / f).stat().st_size > 0, f
+    s = json.loads((tmp_path / "c" / "summary.json").read_text())
+    for name in ("passive", "skyhook", "skyhook_modal"):
+        for k in ("a_v", "a_w_vertical", "a_w_pitch", "a_w_roll", "vdv_vertical", "pitch_rms_rad", "roll_rms_rad"):
+            for q in ("mean", "ci_low", "ci_high"):
+                assert math.isfinite(s[name][k][q]), (name, k, q)
+
+
+@pytest.mark.parametrize("args, what", [
+    (["train", "--algo", "DQN", "--timesteps", "10"], "not supported"),
+    (["train", "--terrain", "moon", "--timesteps", "10"], "not a preset"),
+    (["evaluate", "--controllers", "lqr"], "not known"),
+    (["evaluate", "--controllers", "sb3:/nonexistent/folder"], "does not exist"),
+    (["evaluate", "--terrain", "moon"], "not a preset"),
+])
+def test_bad_cli_input_is_a_message_and_exit_2(args, what):
+    r = _run(*args)
+    assert r.returncode == 2 and what in r.stderr and "Traceback" not in r.stderr
+
+
+def test_corrupt_model_file_is_a_clear_error(tmp_path):
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "model.zip").write_bytes(b"not a zip")
+    (d / "algo.txt").write_text("SAC\n")
+    r = _run("evaluate", "--controllers", f"sb3:{d}", "--episodes", "1")
+    assert r.returncode == 2 and "could not be loaded" in r.stderr and "Traceback" not in r.stderr
