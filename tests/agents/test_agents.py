@@ -51,19 +51,21 @@ def test_skyhook_force_opposes_hull_motion():
     assert np.all(a[:4] < 0) and np.all(a[4:] > 0)
 
 
-def test_skyhook_damps_heave_against_passive():
-    """On a rough road the skyhook lowers the seat's weighted vertical r.m.s. against passive."""
+def test_tuned_skyhook_lowers_a_v_and_pitch_against_passive_on_held_out_terrain():
     from tracked_env.wrappers import EpisodeMetrics
-    res = {}
-    for ctl in (PassiveController(), SkyhookController()):
-        env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=6.0, split="test"))
-        obs, _ = env.reset(seed=3)
-        done = False
-        while not done:
-            obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
-            done = term or trunc
-        res[ctl.name] = info["episode_metrics"]
-    assert res["skyhook"]["a_w_pitch"] < res["passive"]["a_w_pitch"]
+    for seed in (0, 1):
+        res = {}
+        for ctl in (PassiveController(), SkyhookController()):
+            env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=10.0,
+                                          split="test"))
+            obs, _ = env.reset(seed=seed)
+            done = False
+            while not done:
+                obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
+                done = term or trunc
+            res[ctl.name] = info["episode_metrics"]
+        assert res["skyhook"]["a_v"] < res["passive"]["a_v"]
+        assert res["skyhook"]["a_w_pitch"] < res["passive"]["a_w_pitch"]
 
 
 @pytest.mark.parametrize("algo", ["PPO", "SAC", "TD3"])
