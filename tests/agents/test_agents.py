@@ -132,3 +132,20 @@ def test_corrupt_model_file_is_a_clear_error(tmp_path):
     (d / "algo.txt").write_text("SAC\n")
     r = _run("evaluate", "--controllers", f"sb3:{d}", "--episodes", "1")
     assert r.returncode == 2 and "could not be loaded" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_ctrl_c_saves_a_clean_model(tmp_path):
+    import signal
+    import time
+    out = tmp_path / "int"
+    p = subprocess.Popen([sys.executable, "train.py", "train", "--algo", "PPO", "--timesteps", "10000000",
+                          "--n-envs", "1", "--out", str(out), "--eval-freq", "0", "--checkpoint-freq", "0",
+                          "--episode-seconds", "2", "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(12)
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 0, stderr[-2000:]
+    assert "interrupted" in stderr and (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
+    from agents.sb3 import SB3Agent
+    SB3Agent(out)
