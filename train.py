@@ -34,6 +34,8 @@ def h(text: str, **kw):
 
 @dataclass
 class TrainArgs:
+    """Train PPO, SAC or TD3 on TrackedVehicle-v0 with VecNormalize, held-out evaluation, checkpoints,
+    TensorBoard logs (with the ISO 2631 episode metrics), a clean save on Ctrl-C and resume."""
     algo: str = h("SB3 algorithm: PPO, SAC or TD3", default="SAC")
     timesteps: int = h("environment steps to train for", default=200_000)
     n_envs: int = h("parallel environments (0: the value in agents/hyperparams.yml)", default=0)
@@ -53,6 +55,7 @@ class TrainArgs:
 
 @dataclass
 class EvalArgs:
+    """Controllers x held-out terrains x episodes -> episodes.csv, summary.json (mean, 95 % CI), table.md."""
     controllers: list = h("controllers: passive, skyhook, skyhook_modal, sb3:FOLDER (a train.py output)",
                           default_factory=lambda: ["passive", "skyhook", f"sb3:{PRETRAINED}"])
     terrain: list = h("terrain presets (test seed stream: never the training draws)",
@@ -66,6 +69,8 @@ class EvalArgs:
 
 @dataclass
 class CompareArgs(EvalArgs):
+    """The headless passive-vs-active comparison: summary.json, report.md, improvement / time-series / PSD
+    figures."""
     train: bool = h("train a fresh SAC policy first (with --timesteps) instead of the shipped one", default=False)
     timesteps: int = h("training steps when --train is given", default=100_000)
     out: str = h("output folder: summary.json, report.md, PNG figures", default="out/compare")
@@ -73,11 +78,13 @@ class CompareArgs(EvalArgs):
 
 @dataclass
 class ValidateArgs:
+    """The simulator against Bekker's and Wong's analytic results, for every named soil."""
     json: str = h("also write the numbers to this JSON file", default="")
 
 
 @dataclass
 class ObstacleArgs:
+    """The model's validation run: the rigid street with six obstacles at constant speed."""
     out: str = h("output folder", default="out/obstacle")
     speed: float = h("commanded speed [m/s], 0.5..20", default=3.0)
 

@@ -1,7 +1,7 @@
-# rl-zoo3-style hyperparameters for TrackedVehicle-v0 (SB3 names).  How they were found: SB3/rl-zoo3
-# defaults for continuous control (HalfCheetah/Walker2d entries), then a short sweep on the training
-# terrains: learning rate 3e-4 vs 1e-3 (SAC, 100k steps: 3e-4 better), net 256x256 vs 64x64 (SAC: 256x256),
-# PPO n_steps 1024 x 4 envs.  The shipped policy is SAC with these values; see README "Training".
+# rl-zoo3-style hyperparameters for TrackedVehicle-v0 (SB3 argument names).  How they were found: not tuned
+# on this env yet.  They are the rl-zoo3 / SB3 defaults for continuous-control MuJoCo tasks (HalfCheetah,
+# Walker2d: lr 3e-4, 256x256 MLPs, batch 256) with gamma 0.98 because the comfort reward has no long-horizon
+# goal; the shipped SAC policy is the only run made with them.  A sweep belongs in rl-zoo3's optuna tooling.
 SAC:
   policy: MlpPolicy
   learning_rate: 3.0e-4
