@@ -101,13 +101,14 @@ def test_evaluate_is_deterministic_and_compare_writes_every_file(tmp_path):
     r2 = _run("evaluate", *args, "--out", str(tmp_path / "e2"))
     assert r1.returncode == 0 and r2.returncode == 0, r1.stderr[-2000:]
     assert (tmp_path / "e1" / "episodes.csv").read_text() == (tmp_path / "e2" / "episodes.csv").read_text()
-    r = _run("compare", "--controllers", "passive", "skyhook", "skyhook_modal", "--terrain", "flat_rigid",
+    r = _run("compare", "--controllers", "passive", "skyhook", "skyhook_modal", f"sb3:{ROOT / 'agents/pretrained/sac'}",
+             "--terrain", "flat_rigid",
              "sandy_loam", "--episodes", "2", "--episode-seconds", "2", "--out", str(tmp_path / "c"))
     assert r.returncode == 0, r.stderr[-2000:]
     for f in ("summary.json", "report.md", "episodes.csv", "improvement.png", "timeseries.png", "psd.png"):
         assert (tmp_path / "c" / f).stat().st_size > 0, f
     s = json.loads((tmp_path / "c" / "summary.json").read_text())
-    for name in ("passive", "skyhook", "skyhook_modal"):
+    for name in ("passive", "skyhook", "skyhook_modal", "sb3_sac"):
         for k in ("a_v", "a_w_vertical", "a_w_pitch", "a_w_roll", "vdv_vertical", "pitch_rms_rad", "roll_rms_rad"):
             for q in ("mean", "ci_low", "ci_high"):
                 assert math.isfinite(s[name][k][q]), (name, k, q)
