@@ -43,12 +43,15 @@ _STATE = [
     ("delta_prev", 2 * N_NODES),  # previous sinkage of each node [side, node] [m]
     ("iso_z", 48),     # ISO 2631 filter states [axis (x, y, z, roll, pitch, yaw), biquad 4, 2]
 ]
-S: dict[str, slice] = {}
-_o = 0
-for _n, _k in _STATE:
-    S[_n] = slice(_o, _o + _k)
-    _o += _k
-N_STATE = _o
+def _slices(fields: list) -> tuple[dict[str, slice], int]:
+    out, o = {}, 0
+    for name, size in fields:
+        out[name] = slice(o, o + size)
+        o += size
+    return out, o
+
+
+S, N_STATE = _slices(_STATE)
 S_POS = S["pos"].start
 S_QUAT = S["quat"].start
 S_VEL = S["vel"].start
@@ -109,12 +112,7 @@ _OUT = [
     ("stop_impulse", 1),    # sum of stop forces dt over the call [N s]
     ("call_time", 1),       # simulated time of the call [s]
 ]
-O: dict[str, slice] = {}
-_o = 0
-for _n, _k in _OUT:
-    O[_n] = slice(_o, _o + _k)
-    _o += _k
-N_OUT = _o
+O, N_OUT = _slices(_OUT)
 O_STATUS = O["status"].start
 O_SEAT = O["seat_acc"].start
 O_HACC = O["hull_acc"].start

@@ -209,6 +209,16 @@ def solve6(A, b):
 
 
 @njit_inline
+def _stop(e, e_rate, k, e_ref, c):
+    """Progressive bump/rebound stop: ``k e (1 + (e/e_ref)^2) + c de/dt`` while compressed (e > 0), never
+    pulling."""
+    if e <= 0.0:
+        return 0.0
+    f = k * e * (1.0 + (e / e_ref) ** 2) + c * e_rate
+    return f if f > 0.0 else 0.0
+
+
+@njit_inline
 def _to_world(R, pos, X, Y, Z, out3):
     out3[0] = pos[0] + R[0, 0] * X + R[0, 1] * Y + R[0, 2] * Z
     out3[1] = pos[1] + R[1, 0] * X + R[1, 1] * Y + R[1, 2] * Z
@@ -364,18 +374,12 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
                         fd = interp_ext(prm, P_DV, P_DFB, 7, abs(srate)) if srate > 0.0 else \
                             interp_ext(prm, P_DV, P_DFR, 7, abs(srate))
                         fv -= fd if srate > 0.0 else -fd
-                    e = stroke - prm[P_BUMP]
-                    if e > 0.0:
-                        f = prm[P_KS] * e * (1.0 + (e / prm[P_ES]) ** 2) + prm[P_CS] * srate
-                        if f > 0.0:
-                            fv -= f
-                            stop_force += f
-                    e = -prm[P_REB] - stroke
-                    if e > 0.0:
-                        f = prm[P_KS] * e * (1.0 + (e / prm[P_ES]) ** 2) - prm[P_CS] * srate
-                        if f > 0.0:
-                            fv += f
-                            stop_force += f
+                    f = _stop(stroke - prm[P_BUMP], srate, prm[P_KS], prm[P_ES], prm[P_CS])
+                    fv -= f
+                    stop_force += f
+                    f = _stop(-prm[P_REB] - stroke, -srate, prm[P_KS], prm[P_ES], prm[P_CS])
+                    fv += f
+                    stop_force += f
                     # actuator: first-order lag toward the saturated command
                     a_idx = L.S_ACT + s * 4 + w
                     fmax = prm[P_FMAX]
@@ -403,18 +407,12 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
                     out[L.O_STROKE + k] = cz[k] - prm[P_WS + 9]
                     out[L.O_STROKE_RATE + k] = tdz * qdk
                     Qk = prm[P_TPRE] - prm[P_KTE] * qk - prm[P_CTE] * qdk
-                    e = qk - prm[P_TTR]
-                    if e > 0.0:
-                        f = prm[P_KS] * e * (1.0 + (e / prm[P_ES]) ** 2) + prm[P_CS] * qdk
-                        if f > 0.0:
-                            Qk -= f
-                            stop_force += f
-                    e = -prm[P_TTR] - qk
-                    if e > 0.0:
-                        f = prm[P_KS] * e * (1.0 + (e / prm[P_ES]) ** 2) - prm[P_CS] * qdk
-                        if f > 0.0:
-                            Qk += f
-                            stop_force += f
+                    f = _stop(qk - prm[P_TTR], qdk, prm[P_KS], prm[P_ES], prm[P_CS])
+                    Qk -= f
+                    stop_force += f
+                    f = _stop(-prm[P_TTR] - qk, -qdk, prm[P_KS], prm[P_ES], prm[P_CS])
+                    Qk += f
+                    stop_force += f
                     Q[k] = Qk
                 m = prm[P_MW + w]
                 Fw[k, 2] -= m * GRAVITY
