@@ -10,12 +10,6 @@ CRITERIA = (("a_v", "overall comfort (a_v)"), ("a_w_roll", "roll (We a_w)"), ("a
             ("a_w_vertical", "vertical oscillation (Wk a_w)"))
 
 
-def _atomic_png(fig, path: Path) -> None:
-    tmp = path.with_name(".tmp-" + path.name)
-    fig.savefig(tmp, dpi=100, format="png")
-    tmp.replace(path)
-
-
 def write_report(out: Path, summary: dict, traces: dict, args, seconds: float) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -23,7 +17,7 @@ def write_report(out: Path, summary: dict, traces: dict, args, seconds: float) -
     from scipy.signal import welch
 
     from tracked_env import comfort
-    from tracked_env.io_util import atomic_write_text
+    from tracked_env.io_util import atomic_savefig, atomic_write_text
 
     out.mkdir(parents=True, exist_ok=True)
     names = list(summary)
@@ -44,7 +38,7 @@ def write_report(out: Path, summary: dict, traces: dict, args, seconds: float) -
     ax.set_title("Active vs passive suspension (mean and 95 % CI over held-out terrains)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    _atomic_png(fig, out / "improvement.png")
+    atomic_savefig(fig, out / "improvement.png")
     plt.close(fig)
     # time series and PSD of the first episode on the first preset
     preset = args.terrain[0]
@@ -63,7 +57,7 @@ def write_report(out: Path, summary: dict, traces: dict, args, seconds: float) -
     ax[0].legend(fontsize=8)
     ax[0].set_title(f"{preset}, first held-out terrain")
     fig.tight_layout()
-    _atomic_png(fig, out / "timeseries.png")
+    atomic_savefig(fig, out / "timeseries.png")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(8, 4))
     fs = None
@@ -85,7 +79,7 @@ def write_report(out: Path, summary: dict, traces: dict, args, seconds: float) -
     ax.set_title("Seat vertical acceleration (sampled at the control rate) with the Wk weighting")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    _atomic_png(fig, out / "psd.png")
+    atomic_savefig(fig, out / "psd.png")
     plt.close(fig)
     # Markdown
     lines = [f"# Passive vs active suspension ({len(args.terrain)} presets x {args.episodes} held-out terrains, "

@@ -118,18 +118,15 @@ def read_asc(path: "str | os.PathLike") -> tuple[np.ndarray, float, tuple[float,
     if "nodata_value" in header and np.any(grid == header["nodata_value"]):
         r, c = np.argwhere(grid == header["nodata_value"])[0]
         raise ValueError(f"{str(path)!r}: NODATA at row {r}, column {c}; fill the DEM first")
-    if "xllcenter" in header:
-        x0 = header["xllcenter"]
-    elif "xllcorner" in header:
-        x0 = header["xllcorner"] + 0.5 * cell
-    else:
-        raise ValueError(f"{str(path)!r}: ESRI ASCII header lacks xllcorner/xllcenter")
-    if "yllcenter" in header:
-        y0 = header["yllcenter"]
-    elif "yllcorner" in header:
-        y0 = header["yllcorner"] + 0.5 * cell
-    else:
-        raise ValueError(f"{str(path)!r}: ESRI ASCII header lacks yllcorner/yllcenter")
+    def first_node(axis: str) -> float:
+        """Coordinate of the first node: the ``..llcenter`` value, or ``..llcorner`` plus half a cell."""
+        if f"{axis}llcenter" in header:
+            return header[f"{axis}llcenter"]
+        if f"{axis}llcorner" in header:
+            return header[f"{axis}llcorner"] + 0.5 * cell
+        raise ValueError(f"{str(path)!r}: ESRI ASCII header lacks {axis}llcorner/{axis}llcenter")
+
+    x0, y0 = first_node("x"), first_node("y")
     elev = np.ascontiguousarray(grid[::-1, :].T)      # rows north->south -> [x, y] with y increasing
     return elev, float(cell), (float(x0), float(y0))
 

@@ -50,9 +50,7 @@ def plot_terrain(terrain: Terrain, path: "str | Path", state: MultiPassState | N
     ax[2].set_xlabel("x [m]")
     ax[0].set_title(f"terrain {terrain.name}: {terrain.shape[0]} x {terrain.shape[1]} nodes at {terrain.cell_m} m")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(".tmp-" + path.name)
-    fig.savefig(tmp, dpi=100, format="png")
+    from tracked_env.io_util import atomic_savefig
+    atomic_savefig(fig, path)
     plt.close(fig)
-    tmp.replace(path)
     return path

@@ -29,9 +29,7 @@ def pitch_plot(result: dict, path: "str | Path") -> Path:
                 a.axvline(to, color="0.7", lw=0.8, ls="--")
     ax[0].set_title("Rigid street with obstacles (front of the hull CG reaches the dashed lines)")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(".tmp-" + path.name)
-    fig.savefig(tmp, dpi=110, format="png")
+    from tracked_env.io_util import atomic_savefig
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
-    tmp.replace(path)
     return path

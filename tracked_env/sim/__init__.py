@@ -81,7 +81,6 @@ class Simulator:
     # multi-pass state ----------------------------------------------------------------------------------
     def _alloc_state(self, states, capacity: int) -> None:
         """Stack the vehicles' tiled states into the kernel's arrays (each vehicle starts from its own copy)."""
-        from terrains.terrain import MultiPassState
         n = self.n_envs
         ntx, nty = states[0].tile_map.shape
         self.tmap = np.full((n, ntx, nty), -1, dtype=np.int32)
@@ -91,7 +90,6 @@ class Simulator:
         self._grow_at = int(0.75 * capacity)
         for e, st in enumerate(states):
             self.state_of(e).assign(st)
-        self._MPS = MultiPassState
 
     def state_of(self, env: int = 0):
         """Vehicle ``env``'s multi-pass state as a view into the kernel's arrays (valid until the pool grows)."""

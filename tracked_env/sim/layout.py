@@ -43,7 +43,8 @@ _STATE = [
     ("delta_prev", 2 * N_NODES),  # previous sinkage of each node [side, node] [m]
     ("iso_z", 48),     # ISO 2631 filter states [axis (x, y, z, roll, pitch, yaw), biquad 4, 2]
 ]
-def _slices(fields: list) -> tuple[dict[str, slice], int]:
+def slices(fields) -> tuple[dict[str, slice], int]:
+    """Consecutive named slices of (name, size) fields, and the total size."""
     out, o = {}, 0
     for name, size in fields:
         out[name] = slice(o, o + size)
@@ -51,7 +52,7 @@ def _slices(fields: list) -> tuple[dict[str, slice], int]:
     return out, o
 
 
-S, N_STATE = _slices(_STATE)
+S, N_STATE = slices(_STATE)
 S_POS = S["pos"].start
 S_QUAT = S["quat"].start
 S_VEL = S["vel"].start
@@ -112,7 +113,7 @@ _OUT = [
     ("stop_impulse", 1),    # sum of stop forces dt over the call [N s]
     ("call_time", 1),       # simulated time of the call [s]
 ]
-O, N_OUT = _slices(_OUT)
+O, N_OUT = slices(_OUT)
 O_STATUS = O["status"].start
 O_SEAT = O["seat_acc"].start
 O_HACC = O["hull_acc"].start

@@ -28,7 +28,7 @@ from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_han
                                   soil_pressure, soil_row)
 from tracked_env.sim.state import tile_bilinear, tile_write_max
 from tracked_env.sim.track import (COH, DAMP, DDU, DLT, DPREV, GNX, GNY, GNZ, HF, HR, KEQ, KSH, KU,
-                                   NEXP, NXR, NZR, PR, RIG, RUT, SOIL, TANPHI, WF, WR, WT, YLD,
+                                   N_ROWS, NEXP, NXR, NZR, PR, RIG, RUT, SOIL, TANPHI, WF, WR, WT, YLD,
                                    span_newton)
 
 GRAVITY = 9.81
@@ -83,66 +83,55 @@ N_NODES = L.N_NODES
 V_LIMIT = 100.0      # |v| [m/s] beyond which a vehicle counts as diverged
 W_LIMIT = 50.0       # |omega| [rad/s]
 
-# work vector layout (one preallocated float64 buffer per vehicle call: no allocation in the substep)
-W_R = 0
-W_CX = 9
-W_CZ = 19
-W_DX = 29
-W_DZ = 39
-W_DDX = 49
-W_DDZ = 59
-W_Q = 69
-W_FW = 79
-W_RUN_Z = 109
-W_FH = 119
-W_TH = 122
-W_NX_OLD = 125
-W_NZ_OLD = 151
-W_TRIB = 177
-W_PR = 203
-W_DLT = 229
-W_SOILK = 255
-W_TMP3 = 281
-W_U4 = 284
-W_D0 = 288
-W_DDU = 292
-W_RUT4 = 296
-W_N4 = 300
-W_KEQ4 = 304
-W_KU4 = 308
-W_RIG4 = 312
-W_DAMP4 = 316
-W_DPREV4 = 320
-W_P4 = 324
-W_SINK_TOT = 328
-W_WSUM = 330
-W_SINK_MAX = 332
-W_BELT_FORCE = 334
-W_V_BELT = 336
-W_DS_SP = 338
-W_MX = 342
-W_MZ = 346
-W_WDOT = 350
-W_M = 352
-W_RHS = 388
-W_PM = 394
-W_SK = 403
-W_SP = 412
-W_UV = 421
-W_FB = 424
-W_BB = 427
-W_WR = 430
-W_WU = 460
-W_WB = 490
-W_WG = 520
-W_WL = 530
-W_QDD = 540
-W_SCR = 550
-W_SINK_W = 574
-W_ND = 576
-N_ND_ROWS = 27
+# work vector layout: one preallocated float64 buffer per vehicle call (no allocation in the substep); the
+# accumulators before W_ND are zeroed each substep, the per-node block ND after it is written before read
+_WORK = (
+    ("R", 9),
+    ("CX", 10),
+    ("CZ", 10),
+    ("DX", 10),
+    ("DZ", 10),
+    ("DDX", 10),
+    ("DDZ", 10),
+    ("Q", 10),
+    ("FW", 30),
+    ("RUN_Z", 10),
+    ("FH", 3),
+    ("TH", 3),
+    ("TMP3", 3),
+    ("U4", 4),
+    ("SINK_TOT", 2),
+    ("WSUM", 2),
+    ("SINK_W", 2),
+    ("SINK_MAX", 2),
+    ("BELT_FORCE", 2),
+    ("V_BELT", 2),
+    ("DS_SP", 4),
+    ("MX", 4),
+    ("MZ", 4),
+    ("WDOT", 2),
+    ("M", 36),
+    ("RHS", 6),
+    ("PM", 9),
+    ("SK", 9),
+    ("SP", 9),
+    ("UV", 3),
+    ("FB", 3),
+    ("BB", 3),
+    ("WR", 30),
+    ("WU", 30),
+    ("WB", 30),
+    ("WG", 10),
+    ("WL", 10),
+    ("QDD", 10),
+    ("SCR", 24),
+)
+_W, W_ND = L.slices(_WORK)
+(W_R, W_CX, W_CZ, W_DX, W_DZ, W_DDX, W_DDZ, W_Q, W_FW, W_RUN_Z, W_FH, W_TH, W_TMP3, W_U4, W_SINK_TOT,
+ W_WSUM, W_SINK_W, W_SINK_MAX, W_BELT_FORCE, W_V_BELT, W_DS_SP, W_MX, W_MZ, W_WDOT, W_M, W_RHS, W_PM,
+ W_SK, W_SP, W_UV, W_FB, W_BB, W_WR, W_WU, W_WB, W_WG, W_WL, W_QDD, W_SCR) = (_W[n].start for n, _ in _WORK)
+N_ND_ROWS = N_ROWS
 N_WORK = W_ND + N_ND_ROWS * N_NODES
-# rows of the per-node block ND[row, node]
 V_UNLOAD = 0.05     # [m/s] hull speed above which the downstream half of a node unloads fully
 
 

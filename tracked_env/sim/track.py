@@ -23,7 +23,7 @@ from tracked_env.sim.soil import soil_pressure
 # rows of the per-node block ``nodes[row, node]`` the simulator fills for each side (N_NODES nodes)
 (HF, HR, DLT, PR, YLD, SOIL, DDU, RUT, NEXP, KEQ, KU, RIG, DAMP, COH, TANPHI, KSH, DPREV, WF, WR, WT,
  GNX, GNY, GNZ, NXR, NZR) = range(25)
-N_ROWS = 27
+N_ROWS = 25
 
 
 def node_block(n_nodes: int = 4) -> np.ndarray:
