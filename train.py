@@ -39,6 +39,8 @@ class TrainArgs:
     algo: str = h("SB3 algorithm: PPO, SAC or TD3", default="SAC")
     timesteps: int = h("environment steps to train for", default=200_000)
     n_envs: int = h("parallel environments (0: the value in agents/hyperparams.yml)", default=0)
+    vec_env: str = h("batched: all envs in one numba call (tracked_env.sb3_vec.TrackedVecEnv); dummy: SB3's "
+                     "DummyVecEnv of single envs", default="batched")
     seed: int = h("random seed (policy, environments, terrain train stream)", default=0)
     terrain: list = h("terrain presets to train on (one drawn per episode, train seed stream)",
                       default_factory=lambda: list(TRAIN_PRESETS))
@@ -109,6 +111,21 @@ def _fail(msg: str) -> int:
 
 
 # ---- environments -----------------------------------------------------------------------------------------
+def make_vec_env(kind: str, n_envs: int, terrain, split: str, seed: int, episode_seconds: float,
+                 target_speed: float):
+    """A monitored SB3 VecEnv of ``n_envs`` TrackedVehicle-v0 sub-envs with episode metrics in the infos."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+    if kind == "batched":
+        from tracked_env.sb3_vec import TrackedVecEnv
+        venv = VecMonitor(TrackedVecEnv(n_envs, terrain=list(terrain), split=split, terrain_seed=seed,
+                                        episode_seconds=episode_seconds, target_speed=target_speed))
+    else:
+        venv = DummyVecEnv([make_env(terrain, split, seed + i, episode_seconds, target_speed)
+                            for i in range(n_envs)])
+    venv.seed(seed)
+    return venv
+
+
 def make_env(terrain, split: str, seed: int, episode_seconds: float, target_speed: float):
     """A thunk building one monitored TrackedVehicle-v0 with episode metrics."""
     def thunk():
@@ -141,21 +158,23 @@ def train(a: TrainArgs) -> int:
             return _fail(f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}")
     if a.timesteps < 1:
         return _fail(f"--timesteps {a.timesteps} must be >= 1")
+    if a.vec_env not in ("batched", "dummy"):
+        return _fail(f"--vec-env {a.vec_env!r}; valid: batched, dummy")
+    if a.n_envs < 0 or a.n_envs > 4096:
+        return _fail(f"--n-envs {a.n_envs} must be in [0, 4096] (0: the value in agents/hyperparams.yml)")
     if a.resume and not Path(a.resume).exists():
         return _fail(f"--resume {a.resume!r}: no such checkpoint")
     import torch
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize
     torch.set_num_threads(max(1, (os.cpu_count() or 2) // 2))
     hp = _hyperparams(a.algo)
     n_envs = a.n_envs or int(hp.pop("n_envs", 1))
     hp.pop("n_envs", None)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    venv = DummyVecEnv([make_env(a.terrain, "train", a.seed + i, a.episode_seconds, a.target_speed)
-                        for i in range(n_envs)])
-    venv.seed(a.seed)
+    venv = make_vec_env(a.vec_env, n_envs, a.terrain, "train", a.seed, a.episode_seconds, a.target_speed)
     ckpt_dir = out / "checkpoints"
     if a.resume:
         rz = Path(a.resume)
@@ -201,8 +220,8 @@ def train(a: TrainArgs) -> int:
         cbs.append(CheckpointCallback(max(1, a.checkpoint_freq // n_envs), str(ckpt_dir), save_vecnormalize=True,
                                       save_replay_buffer=hasattr(model, "replay_buffer")))
     if a.eval_freq > 0:
-        eval_env = VecNormalize(DummyVecEnv([make_env(a.terrain, "test", 10_000 + a.seed, a.episode_seconds,
-                                                      a.target_speed)]), training=False, norm_reward=False)
+        eval_env = VecNormalize(make_vec_env(a.vec_env, 1, a.terrain, "test", 10_000 + a.seed, a.episode_seconds,
+                                             a.target_speed), training=False, norm_reward=False)
         cbs.append(EvalCallback(eval_env, n_eval_episodes=a.eval_episodes, eval_freq=max(1, a.eval_freq // n_envs),
                                 best_model_save_path=str(out / "eval"), log_path=str(out / "eval"),
                                 deterministic=True, verbose=0))

@@ -1,7 +1,9 @@
 """tracked-env: a tracked vehicle on deformable soil, for active-suspension research.
 
 ``import tracked_env`` registers ``TrackedVehicle-v0`` with Gymnasium (``gymnasium.make("TrackedVehicle-v0")``;
-``gymnasium.make("tracked_env:TrackedVehicle-v0")`` imports this module itself).
+``gymnasium.make("tracked_env:TrackedVehicle-v0")`` imports this module itself), with a vector entry point:
+``gymnasium.make_vec("TrackedVehicle-v0", num_envs=64)`` steps 64 vehicles in one numba call
+(``tracked_env.vector``; ``tracked_env.sb3_vec.TrackedVecEnv`` is the same for Stable-Baselines3).
 """
 import gymnasium as gym
 
@@ -11,4 +13,5 @@ __version__ = "0.1.0"
 __all__ = ["SoilParams", "VehicleParams", "__version__"]
 
 if "TrackedVehicle-v0" not in gym.registry:
-    gym.register(id="TrackedVehicle-v0", entry_point="tracked_env.env:TrackedVehicleEnv")
+    gym.register(id="TrackedVehicle-v0", entry_point="tracked_env.env:TrackedVehicleEnv",
+                 vector_entry_point="tracked_env.vector:TrackedVectorEnv")

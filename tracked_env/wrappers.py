@@ -9,60 +9,34 @@ it works under any vector env (Gymnasium's or SB3's put the sub-envs' infos thro
 """
 from __future__ import annotations
 
-import math
-
 import gymnasium as gym
 import numpy as np
 
-from tracked_env.comfort import AXES, K_COMFORT, comfort_category
+from tracked_env.batch import EpisodeAccumulator
 
 
 class EpisodeMetrics(gym.Wrapper):
+    """Adds ``info["episode_metrics"]`` (see ``tracked_env.batch.EpisodeAccumulator``) when an episode ends.
+    The vector envs of ``tracked_env.vector`` report the same metrics without a wrapper."""
+
     def __init__(self, env: gym.Env):
         super().__init__(env)
-        self._reset_acc()
-
-    def _reset_acc(self):
-        self._ms, self._q4, self._roll, self._pitch = [], np.zeros(6), [], []
-        self._energy = 0.0
-        self._dt = None
+        self._acc: EpisodeAccumulator | None = None
 
     def reset(self, **kw):
-        self._reset_acc()
+        self._acc = None
         return self.env.reset(**kw)
 
     def step(self, action):
         obs, r, term, trunc, info = self.env.step(action)
-        self._dt = info["dt"]
-        self._ms.append(np.asarray(info["iso_ms"], float))
-        self._q4 += np.asarray(info["iso_q4"], float)
-        self._roll.append(info["roll"])
-        self._pitch.append(info["pitch"])
-        self._energy += info["actuator_energy"]
+        if self._acc is None:
+            self._acc = EpisodeAccumulator(1, info["dt"])
+        self._acc.add(np.asarray(info["iso_ms"], float)[None], np.asarray(info["iso_q4"], float)[None],
+                      np.array([info["roll"]]), np.array([info["pitch"]]), np.array([info["actuator_energy"]]))
         if term or trunc:
             info = dict(info)
             info["episode_metrics"] = self.metrics()
         return obs, r, term, trunc, info
 
     def metrics(self) -> dict:
-        if not self._ms:
-            return {}
-        ms = np.array(self._ms)
-        out = {}
-        n1 = max(1, int(round(1.0 / self._dt)))
-        c = np.vstack([np.zeros((1, 6)), np.cumsum(ms, axis=0)])
-        for a, ax in enumerate(AXES):
-            out[f"a_w_{ax}"] = float(math.sqrt(ms[:, a].mean()))
-            out[f"vdv_{ax}"] = float(self._q4[a] ** 0.25)
-            k = np.arange(1, len(ms) + 1)
-            lo = np.maximum(k - n1, 0)
-            run = np.sqrt((c[k, a] - c[lo, a]) / np.minimum(k, n1))
-            out[f"mtvv_{ax}"] = float(run.max())
-        out["a_v"] = float(math.sqrt(sum((K_COMFORT[ax] * out[f"a_w_{ax}"]) ** 2 for ax in AXES[:5])))
-        out["comfort"] = comfort_category(out["a_v"])
-        out["roll_rms_rad"] = float(np.sqrt(np.mean(np.square(self._roll))))
-        out["pitch_rms_rad"] = float(np.sqrt(np.mean(np.square(self._pitch))))
-        out["actuator_energy_j"] = float(self._energy)
-        out["steps"] = len(ms)
-        out["seconds"] = len(ms) * self._dt
-        return out
+        return self._acc.metrics(0) if self._acc is not None else {}

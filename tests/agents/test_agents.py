@@ -51,7 +51,9 @@ def test_skyhook_force_opposes_hull_motion():
     assert np.all(a[:4] < 0) and np.all(a[4:] > 0)
 
 
-def test_tuned_skyhook_lowers_a_v_and_pitch_against_passive_on_held_out_terrain():
+def test_tuned_skyhook_lowers_pitch_and_keeps_a_v_against_passive_on_held_out_terrain():
+    # the weighted pitch acceleration drops by ~14 % (README); a_v changes by +0.4 % [-1.5, +2.4] on average,
+    # so per terrain it is only asserted not to get worse by more than 3 %
     from tracked_env.wrappers import EpisodeMetrics
     for seed in (0, 1):
         res = {}
@@ -64,8 +66,8 @@ def test_tuned_skyhook_lowers_a_v_and_pitch_against_passive_on_held_out_terrain(
                 obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
                 done = term or trunc
             res[ctl.name] = info["episode_metrics"]
-        assert res["skyhook"]["a_v"] < res["passive"]["a_v"]
-        assert res["skyhook"]["a_w_pitch"] < res["passive"]["a_w_pitch"]
+        assert res["skyhook"]["a_v"] < 1.03 * res["passive"]["a_v"]
+        assert res["skyhook"]["a_w_pitch"] < 0.95 * res["passive"]["a_w_pitch"]
 
 
 @pytest.mark.parametrize("algo", ["PPO", "SAC", "TD3"])

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from tracked_env.sim import layout as L
 from tracked_env.sim.jit import njit
 
 
@@ -104,3 +105,25 @@ class PathFollower:
         w, self.index = pure_pursuit(x, y, yaw, abs(speed) + 0.5, self.path, self.index, self.lookahead,
                                      self.closed)
         return float(np.clip(w, -self.max_yaw_rate, self.max_yaw_rate))
+
+
+@njit
+def pursuit_batch(state, out, slot, paths, path_off, path_len, path_closed, index, lookahead, max_yaw_rate, envs,
+                  cmd):
+    """Pure pursuit for the vehicles ``envs`` of a batch: the yaw-rate command into ``cmd[e, C_YAWRATE]``.
+
+    Vehicle e follows the course of its terrain slot ``slot[e]``: ``paths[path_off[k]:path_off[k] +
+    path_len[k]]``; ``index[e]`` is its nearest segment (updated).  The heading comes from the state's
+    quaternion, the speed from the last forward speed output (+ 0.5 m/s, so a standing vehicle steers)."""
+    for m in range(envs.shape[0]):
+        e = envs[m]
+        k = slot[e]
+        qw = state[e, L.S_QUAT]
+        qx = state[e, L.S_QUAT + 1]
+        qy = state[e, L.S_QUAT + 2]
+        qz = state[e, L.S_QUAT + 3]
+        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
+        path = paths[path_off[k]:path_off[k] + path_len[k]]
+        w, index[e] = pure_pursuit(state[e, L.S_POS], state[e, L.S_POS + 1], yaw, abs(out[e, L.O_FWD]) + 0.5,
+                                   path, index[e], lookahead, path_closed[k])
+        cmd[e, L.C_YAWRATE] = min(max(w, -max_yaw_rate), max_yaw_rate)

@@ -1082,34 +1082,40 @@ def _pool_summary(tcount, out):
 
 
 @njit_parallel
-def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
-               tcount, out, n_newton):
+def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, slot, tmap, trut,
+               tpmax, tcount, out, n_newton):
     """Advance every vehicle by ``n_sub`` substeps of ``dt``; parallel over vehicles.
 
     ``params`` (n, N_PARAMS), ``state`` (n, N_STATE), ``cmd`` (n, N_CMD), ``out`` (n, N_OUT) float64;
-    shared read-only terrain: ``elev`` (nx, ny) [m], ``soil_index`` (nx, ny) int64, ``soil_scale`` (nx, ny)
-    factor on the Bekker moduli, ``soil_table`` (n_soils, N_SOIL_COLS), grid vector ``gv`` (5,); per-vehicle
-    tiled multi-pass state (``sim.state``): ``tmap`` (n, ntx, nty) int32, ``trut`` and ``tpmax``
-    (n, capacity, 32, 32) float32, ``tcount`` (n,) int64.  Status bits in ``out[:, O_STATUS]`` are sticky
-    until the caller clears them.
+    read-only terrain slots shared by the vehicles (``sim.TerrainBank``): ``elev`` (k, nx, ny) [m],
+    ``soil_index`` (k, nx, ny) int8, ``soil_scale`` (k, nx, ny) factor on the Bekker moduli, ``soil_table``
+    (k, n_soils, N_SOIL_COLS), grid vectors ``gv`` (k, 5) (each slot's own origin and size: the arrays may
+    be padded); ``slot`` (n,) int64: the terrain slot each vehicle drives on; per-vehicle tiled multi-pass
+    state (``sim.state``): ``tmap`` (n, ntx, nty) int32, ``trut`` and ``tpmax`` (n, capacity, 32, 32)
+    float32, ``tcount`` (n,) int64.  Status bits in ``out[:, O_STATUS]`` are sticky until the caller clears
+    them.
     """
     n = state.shape[0]
     for e in numba.prange(n):
         backup = np.empty(L.N_STATE)
         wk = np.empty(N_WORK)
-        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_scale, soil_table, gv,
-                         tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk, backup)
+        k = slot[e]
+        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev[k], soil_index[k], soil_scale[k],
+                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk,
+                         backup)
     return _pool_summary(tcount, out)
 
 
 @njit
-def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
-                tcount, out, n_newton):
+def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, slot, tmap, trut,
+                tpmax, tcount, out, n_newton):
     """The same as ``step_batch`` on one thread (a batch of one pays no thread-pool overhead)."""
     n = state.shape[0]
     backup = np.empty(L.N_STATE)
     wk = np.empty(N_WORK)
     for e in range(n):
-        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev, soil_index, soil_scale, soil_table, gv,
-                         tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk, backup)
+        k = slot[e]
+        vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev[k], soil_index[k], soil_scale[k],
+                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton, wk,
+                         backup)
     return _pool_summary(tcount, out)

@@ -1,0 +1,201 @@
+"""Vector envs: N vehicles in one numba call (``prange`` over vehicles), for Gymnasium and for SB3.
+
+``TrackedVectorEnv`` is a ``gymnasium.vector.VectorEnv`` and the ``vector_entry_point`` of
+``TrackedVehicle-v0``::
+
+    envs = gymnasium.make_vec("TrackedVehicle-v0", num_envs=64, vectorization_mode="vector_entry_point",
+                              terrain="sandy_loam")
+
+``TrackedVecEnv`` is the same batch as a Stable-Baselines3 ``VecEnv`` (``terminal_observation`` and
+``TimeLimit.truncated`` in the infos; SB3's own autoreset in the step that ends an episode).
+
+Both take the arguments of ``TrackedVehicleEnv`` plus ``num_envs``, ``n_terrains`` (terrain slots, default
+``min(num_envs, 16)``) and ``episodes_per_terrain`` (episodes started on a slot before it is redrawn,
+default ``ceil(num_envs / n_terrains)``): see ``tracked_env.batch``.  With ``num_envs <= 16`` every sub-env
+draws its own terrain per episode and sub-env i behaves exactly as ``TrackedVehicleEnv`` reset with seed
+``seed + i`` (the same kernels, the same code, the same random streams).  A ``Terrain`` as ``terrain``
+puts every vehicle on that one terrain, each with its own multi-pass soil state.
+
+Gymnasium infos are dicts of arrays with the ``_key`` masks of ``gymnasium.vector``: the step quantities of
+``TrackedVehicleEnv`` (``reward_terms`` as a dict of arrays) and, for the sub-envs whose episode ended,
+``episode_metrics`` (what ``tracked_env.wrappers.EpisodeMetrics`` reports for the single env).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from tracked_env.batch import OBS_LIMIT, TERMS, EnvConfig, VehicleBatch, check_action
+
+MODES = {**{m.value: m for m in AutoresetMode}, "next_step": AutoresetMode.NEXT_STEP,
+         "same_step": AutoresetMode.SAME_STEP, "disabled": AutoresetMode.DISABLED}
+
+
+class _Batched:
+    """What the two vector envs share: the batch, one random generator per sub-env, reset and step."""
+
+    def _setup(self, owner: str, num_envs: int, n_terrains, episodes_per_terrain, max_episode_steps,
+               env_kwargs: dict) -> None:
+        self.cfg = EnvConfig(owner, **env_kwargs)
+        if max_episode_steps is not None:
+            from tracked_env.batch import check_int
+            self.cfg.max_steps = min(self.cfg.max_steps, check_int(owner, "max_episode_steps", max_episode_steps,
+                                                                   1, 10 ** 9))
+        self.batch = VehicleBatch(self.cfg, num_envs, n_terrains, episodes_per_terrain)
+        self.n = self.batch.n
+        self.single_obs_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (self.cfg.n_obs,), dtype=np.float32)
+        self.single_act_space = spaces.Box(-1.0, 1.0, (8,), dtype=np.float32)
+        self.rngs: list[np.random.Generator] | None = None
+        self.seeds: list[int | None] = [None] * self.n
+
+    def _seed_list(self, seed) -> list:
+        if seed is None:
+            return [None] * self.n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"reset seed = {seed} must be >= 0")
+            return [int(seed) + i for i in range(self.n)]
+        seeds = list(seed)
+        if len(seeds) != self.n:
+            raise ValueError(f"reset seed: a list of {len(seeds)} seeds for num_envs = {self.n}")
+        return seeds
+
+    def _reset_envs(self, idx: np.ndarray, seeds: list, options: dict | None) -> None:
+        if self.rngs is None:
+            self.rngs = [seeding.np_random(None)[0] for _ in range(self.n)]
+        for e in idx:
+            if seeds[e] is not None:
+                self.rngs[e], self.seeds[e] = seeding.np_random(int(seeds[e]))
+        self.batch.reset(idx, [self.rngs[e] for e in idx], options)
+
+    def _step_arrays(self, actions, autoreset: np.ndarray | None):
+        """Step every vehicle; the sub-envs flagged in ``autoreset`` are reset instead (NEXT_STEP)."""
+        if self.batch.sim is None or self.rngs is None:
+            raise RuntimeError(f"{self.cfg.owner}.step called before reset")
+        a = check_action(actions, self.n)
+        reward, term, trunc, terms, flags = self.batch.step(a)
+        if autoreset is not None and autoreset.any():
+            idx = np.flatnonzero(autoreset)
+            self.batch.reset(idx, [self.rngs[e] for e in idx], None)
+            reward[idx] = 0.0
+            term[idx] = False
+            trunc[idx] = False
+            for v in terms.values():
+                v[idx] = 0.0
+            for v in flags.values():
+                v[idx] = False
+        return reward, term, trunc, terms, flags
+
+
+class TrackedVectorEnv(_Batched, gym.vector.VectorEnv):
+    """Gymnasium vector env over one ``VehicleBatch``; ``autoreset_mode``: "next_step" (Gymnasium's default),
+    "same_step" (final observation and info in ``info["final_obs"]`` / ``info["final_info"]``) or
+    "disabled" (reset finished sub-envs with ``reset(options={"reset_mask": mask})``)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+                 n_terrains: int | None = None, episodes_per_terrain: int | None = None,
+                 max_episode_steps: int | None = None, render_mode: str | None = None, **env_kwargs: Any):
+        mode = MODES.get(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if not isinstance(mode, AutoresetMode):
+            raise ValueError(f"TrackedVectorEnv.autoreset_mode = {autoreset_mode!r}; valid: {sorted(MODES)}")
+        if render_mode is not None:
+            raise ValueError(f"TrackedVectorEnv.render_mode = {render_mode!r}: the vector env does not render; "
+                             "render a TrackedVehicleEnv")
+        self._setup("TrackedVectorEnv", num_envs, n_terrains, episodes_per_terrain, max_episode_steps, env_kwargs)
+        self.num_envs = self.n
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.render_mode = None
+        self.single_observation_space = self.single_obs_space
+        self.single_action_space = self.single_act_space
+        self.observation_space = batch_space(self.single_observation_space, self.n)
+        self.action_space = batch_space(self.single_action_space, self.n)
+        self._autoreset = np.zeros(self.n, dtype=bool)
+
+    def reset(self, *, seed=None, options: dict | None = None):
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (self.n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"reset options['reset_mask'] must be a bool array of shape ({self.n},) with at "
+                                 f"least one True, got {mask!r}")
+            idx = np.flatnonzero(mask)
+        else:
+            idx = np.arange(self.n)
+        options = self.batch.check_options(options)
+        self._reset_envs(idx, self._seed_list(seed), options)
+        self._autoreset[idx] = False
+        obs = self.batch.observe(self.rngs)
+        info = self._infos(np.zeros(self.n, bool), None, None)
+        return obs, info
+
+    def step(self, actions):
+        nxt = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        reward, term, trunc, terms, flags = self._step_arrays(actions, self._autoreset if nxt else None)
+        done = term | trunc
+        obs = self.batch.observe(self.rngs)
+        info = self._infos(done, terms, flags)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            idx = np.flatnonzero(done)
+            final_obs = np.empty(self.n, dtype=object)
+            for e in idx:
+                final_obs[e] = obs[e].copy()
+            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+            info["final_info"], info["_final_info"] = dict(info), done.copy()
+            self.batch.reset(idx, [self.rngs[e] for e in idx], None)
+            fresh = self.batch.observe([self.rngs[e] if done[e] else None for e in range(self.n)])
+            obs[idx] = fresh[idx]
+        self._autoreset = done if nxt else np.zeros(self.n, bool)
+        return obs, reward, term, trunc, info
+
+    def _infos(self, done: np.ndarray, terms: dict | None, flags: dict | None) -> dict:
+        n = self.n
+        every = np.ones(n, dtype=bool)
+        info: dict[str, Any] = {}
+        for k, v in self.batch.info_arrays().items():
+            info[k], info["_" + k] = v, every
+        if terms is None:
+            terms = {k: np.zeros(n) for k in TERMS}
+            flags = {"diverged": np.zeros(n, bool), "rollover": np.zeros(n, bool), "off_map": np.zeros(n, bool)}
+        rt = {}
+        for k, v in terms.items():
+            rt[k], rt["_" + k] = np.asarray(v, float).copy(), every
+        info["reward_terms"], info["_reward_terms"] = rt, every
+        for k, v in flags.items():
+            info[k], info["_" + k] = v.copy(), every
+        if done.any():
+            info["episode_metrics"], info["_episode_metrics"] = _metrics_arrays(self.batch, done), done.copy()
+        return info
+
+    def close_extras(self, **kwargs):
+        pass
+
+
+def _metrics_arrays(batch: VehicleBatch, done: np.ndarray) -> dict:
+    rows = {e: batch.acc.metrics(int(e)) for e in np.flatnonzero(done)}
+    keys = next(iter(rows.values())).keys()
+    out: dict[str, Any] = {}
+    for k in keys:
+        sample = next(iter(rows.values()))[k]
+        arr = np.empty(batch.n, dtype=object) if isinstance(sample, str) else np.zeros(batch.n)
+        for e, m in rows.items():
+            arr[e] = m[k]
+        out[k], out["_" + k] = arr, done.copy()
+    return out
+
+
+def __getattr__(name: str):
+    # the SB3 adapter imports Stable-Baselines3 (and torch) only when asked for
+    if name == "TrackedVecEnv":
+        from tracked_env.sb3_vec import TrackedVecEnv
+        return TrackedVecEnv
+    raise AttributeError(name)
