@@ -176,6 +176,110 @@ def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, 
                 result[e, side * n_points + i] = v
 
 
+@njit
+def acc_add(ms, q4, roll, pitch, energy, skip, ms_sum, q4_sum, ring, mtvv2, roll2, pitch2, energy_sum, steps):
+    """One control step into the episode accumulators of every vehicle (``skip[e]``: a diverged step, its
+    accelerations and angles count as zero)."""
+    n1 = ring.shape[1]
+    for e in range(ms.shape[0]):
+        pos = steps[e] % n1
+        steps[e] += 1
+        m = min(steps[e], n1)
+        for a in range(6):
+            v = 0.0 if skip[e] else ms[e, a]
+            ring[e, pos, a] = v
+            ms_sum[e, a] += v
+            q4_sum[e, a] += 0.0 if skip[e] else q4[e, a]
+            run = 0.0
+            for k in range(n1):
+                run += ring[e, k, a]
+            run /= m
+            if run > mtvv2[e, a]:
+                mtvv2[e, a] = run
+        r = 0.0 if skip[e] else roll[e]
+        p = 0.0 if skip[e] else pitch[e]
+        roll2[e] += r * r
+        pitch2[e] += p * p
+        energy_sum[e] += energy[e]
+
+
+@njit
+def reward_terms(out, act, w, tilt, max_steps, steps, terms, reward, term, trunc, flags):
+    """The weighted reward terms (order ``TERMS``), their sum, termination (diverged, rollover, off the map:
+    ``flags`` rows) and truncation by the step limit, for every vehicle after a control step."""
+    for e in range(out.shape[0]):
+        ms0 = out[e, L.O_ISO_MS]
+        ms1 = out[e, L.O_ISO_MS + 1]
+        ms2 = out[e, L.O_ISO_MS + 2]
+        roll = out[e, L.O_EULER]
+        pitch = out[e, L.O_EULER + 1]
+        eff = 0.0
+        for j in range(act.shape[1]):
+            eff += act[e, j] * act[e, j]
+        eff /= act.shape[1]
+        terms[e, 0] = -w[0] * ms2
+        terms[e, 1] = -w[1] * (ms0 + ms1)
+        terms[e, 2] = -w[2] * out[e, L.O_ISO_MS + 3]
+        terms[e, 3] = -w[3] * out[e, L.O_ISO_MS + 4]
+        terms[e, 4] = -w[4] * roll * roll
+        terms[e, 5] = -w[5] * pitch * pitch
+        terms[e, 6] = -w[6] * eff
+        terms[e, 7] = -w[7] * out[e, L.O_STOP_I] / 1000.0
+        status = int(out[e, L.O_STATUS])
+        div = (status & L.STATUS_DIVERGED) != 0
+        for j in range(8):
+            if not math.isfinite(terms[e, j]):
+                div = True
+        r = 0.0
+        for j in range(8):
+            if div:
+                terms[e, j] = 0.0
+            r += terms[e, j]
+        reward[e] = r
+        off = (status & L.STATUS_OFF_MAP) != 0
+        roll_over = abs(roll) > tilt or abs(pitch) > tilt
+        flags[0, e] = div
+        flags[1, e] = roll_over
+        flags[2, e] = off
+        steps[e] += 1
+        term[e] = div or roll_over or off
+        trunc[e] = steps[e] >= max_steps and not term[e]
+
+
+@njit
+def base_observation(state, out, fmax, o):
+    """Columns 0..36 of the observation (see the table in ``tracked_env.env``)."""
+    for e in range(state.shape[0]):
+        o[e, 0] = state[e, L.S_VEL + 2]
+        o[e, 1] = out[e, L.O_EULER] / 0.2
+        o[e, 2] = out[e, L.O_EULER + 1] / 0.2
+        o[e, 3] = state[e, L.S_OMEGA]
+        o[e, 4] = state[e, L.S_OMEGA + 1]
+        for j in range(3):
+            o[e, 5 + j] = out[e, L.O_SEAT + j] / 5.0
+        o[e, 8] = out[e, L.O_FWD] / 10.0
+        for j in range(10):
+            o[e, 9 + j] = out[e, L.O_STROKE + j] / 0.1
+            o[e, 19 + j] = out[e, L.O_STROKE_RATE + j] / 0.5
+        for j in range(8):
+            o[e, 29 + j] = state[e, L.S_ACT + j] / fmax
+
+
+@njit
+def finite_clipped32(o, limit, res):
+    """NaN -> 0, +-inf and beyond +-limit -> +-limit, as float32."""
+    for e in range(o.shape[0]):
+        for j in range(o.shape[1]):
+            v = o[e, j]
+            if v != v:
+                v = 0.0
+            elif v > limit:
+                v = limit
+            elif v < -limit:
+                v = -limit
+            res[e, j] = v
+
+
 class EpisodeAccumulator:
     """Per-episode ISO 2631-1 metrics for n vehicles from the per-step kernel outputs.
 
@@ -199,18 +303,15 @@ class EpisodeAccumulator:
         for a in (self.ms_sum, self.q4, self.ring, self.mtvv2, self.roll2, self.pitch2, self.energy, self.steps):
             a[idx] = 0
 
-    def add(self, ms, q4, roll, pitch, energy) -> None:
-        """One control step of every vehicle: mean squares (n, 6), fourth-power sums (n, 6), angles (n,)."""
-        pos = self.steps % self.n1
-        self.ring[np.arange(self.n), pos] = ms
-        self.steps += 1
-        self.ms_sum += ms
-        self.q4 += q4
-        run = self.ring.sum(axis=1) / np.minimum(self.steps, self.n1)[:, None]
-        np.maximum(self.mtvv2, run, out=self.mtvv2)
-        self.roll2 += roll * roll
-        self.pitch2 += pitch * pitch
-        self.energy += energy
+    def add(self, ms, q4, roll, pitch, energy, skip=None) -> None:
+        """One control step of every vehicle: mean squares (n, 6), fourth-power sums (n, 6), angles (n,),
+        actuator energy (n,); ``skip`` (n,) bool: diverged steps (count as zero)."""
+        if skip is None:
+            skip = np.zeros(self.n, dtype=np.bool_)
+        c = np.ascontiguousarray
+        acc_add(c(ms, dtype=np.float64), c(q4, dtype=np.float64), c(roll, dtype=np.float64),
+                c(pitch, dtype=np.float64), c(energy, dtype=np.float64), c(skip, dtype=np.bool_), self.ms_sum, self.q4, self.ring, self.mtvv2,
+                self.roll2, self.pitch2, self.energy, self.steps)
 
     def metrics(self, e: int) -> dict:
         k = int(self.steps[e])
@@ -266,7 +367,13 @@ class VehicleBatch:
         self._path_off = np.zeros(self.n_slots, dtype=np.int64)
         self._path_len = np.full(self.n_slots, 2, dtype=np.int64)
         self._path_closed = np.zeros(self.n_slots, dtype=np.bool_)
-        self._yaw_rate = np.zeros(self.n)
+        self._w = np.array([cfg.reward_weights[k] for k in TERMS])
+        self._terms = np.zeros((self.n, len(TERMS)))
+        self._reward = np.zeros(self.n)
+        self._term = np.zeros(self.n, dtype=np.bool_)
+        self._trunc = np.zeros(self.n, dtype=np.bool_)
+        self._flags = np.zeros((3, self.n), dtype=np.bool_)
+        self._obs = np.zeros((self.n, cfg.n_obs))
         self.lookahead = max(3.0, 1.0 * cfg.target_speed)
 
     # terrains ----------------------------------------------------------------------------------------
@@ -435,66 +542,30 @@ class VehicleBatch:
     def step(self, actions: np.ndarray):
         """One control step of every vehicle with checked actions (n, 8) in [-1, 1].
 
-        Returns reward (n,), terminated (n,), truncated (n,), terms {name: (n,)}, flags {name: (n,) bool}."""
+        Returns reward (n,), terminated (n,), truncated (n,), terms {name: (n,)}, flags {name: (n,) bool}
+        (arrays owned by the batch: valid until the next step)."""
         cfg, s = self.cfg, self.sim
-        a = actions
-        self.cmd[:, L.C_ACT:L.C_ACT + 8] = a * self._fmax
+        self.cmd[:, L.C_ACT:L.C_ACT + 8] = actions * self._fmax
         self._steer()
         s.step(None, cfg.n_sub)
-        self.steps += 1
         out = s.out
-        ms = out[:, L.O_ISO_MS:L.O_ISO_MS + 6]
-        roll, pitch = out[:, L.O_EULER], out[:, L.O_EULER + 1]
-        w = cfg.reward_weights
-        terms = {
-            "seat_vertical": -w["seat_vertical"] * ms[:, 2],
-            "seat_horizontal": -w["seat_horizontal"] * (ms[:, 0] + ms[:, 1]),
-            "roll_acc": -w["roll_acc"] * ms[:, 3],
-            "pitch_acc": -w["pitch_acc"] * ms[:, 4],
-            "roll_angle": -w["roll_angle"] * roll * roll,
-            "pitch_angle": -w["pitch_angle"] * pitch * pitch,
-            "effort": -w["effort"] * np.mean(a * a, axis=1),
-            "bump_stop": -w["bump_stop"] * out[:, L.O_STOP_I] / 1000.0,
-        }
-        status = out[:, L.O_STATUS].astype(np.int64)
-        finite = np.ones(self.n, dtype=bool)
-        for v in terms.values():
-            finite &= np.isfinite(v)
-        diverged = ((status & L.STATUS_DIVERGED) != 0) | ~finite
-        if diverged.any():
-            for v in terms.values():
-                v[diverged] = 0.0
-        reward = np.zeros(self.n)
-        for v in terms.values():
-            reward += v
-        off_map = (status & L.STATUS_OFF_MAP) != 0
-        rollover = (np.abs(roll) > cfg.tilt_limit) | (np.abs(pitch) > cfg.tilt_limit)
-        terminated = diverged | rollover | off_map
-        truncated = (self.steps >= cfg.max_steps) & ~terminated
-        self.last_action[...] = a
-        self.acc.add(np.where(diverged[:, None], 0.0, ms), np.where(diverged[:, None], 0.0,
-                                                                       out[:, L.O_ISO_Q4:L.O_ISO_Q4 + 6]),
-                     np.where(diverged, 0.0, roll), np.where(diverged, 0.0, pitch), out[:, L.O_ACT_E])
-        flags = {"diverged": diverged, "rollover": rollover, "off_map": off_map}
-        return reward, terminated, truncated, terms, flags
+        reward_terms(out, actions, self._w, cfg.tilt_limit, cfg.max_steps, self.steps, self._terms, self._reward,
+                     self._term, self._trunc, self._flags)
+        self.last_action[...] = actions
+        self.acc.add(out[:, L.O_ISO_MS:L.O_ISO_MS + 6], out[:, L.O_ISO_Q4:L.O_ISO_Q4 + 6], out[:, L.O_EULER],
+                     out[:, L.O_EULER + 1], out[:, L.O_ACT_E], self._flags[0])
+        terms = {k: self._terms[:, j] for j, k in enumerate(TERMS)}
+        flags = {"diverged": self._flags[0], "rollover": self._flags[1], "off_map": self._flags[2]}
+        return self._reward, self._term, self._trunc, terms, flags
 
     # observation ----------------------------------------------------------------------------------------
     def observe(self, rngs: list | None = None) -> np.ndarray:
         """(n, n_obs) float32, scaled as in the table of ``tracked_env.env``; ``rngs`` per vehicle for the
-        observation noise."""
+        observation noise (None entries: no noise for that vehicle)."""
         cfg, s = self.cfg, self.sim
         st, out = s.state, s.out
-        o = np.empty((self.n, cfg.n_obs))
-        o[:, 0] = st[:, L.S_VEL + 2]
-        o[:, 1] = out[:, L.O_EULER] / 0.2
-        o[:, 2] = out[:, L.O_EULER + 1] / 0.2
-        o[:, 3] = st[:, L.S_OMEGA]
-        o[:, 4] = st[:, L.S_OMEGA + 1]
-        o[:, 5:8] = out[:, L.O_SEAT:L.O_SEAT + 3] / 5.0
-        o[:, 8] = out[:, L.O_FWD] / 10.0
-        o[:, 9:19] = out[:, L.O_STROKE:L.O_STROKE + 10] / 0.1
-        o[:, 19:29] = out[:, L.O_STROKE_RATE:L.O_STROKE_RATE + 10] / 0.5
-        o[:, 29:37] = st[:, L.S_ACT:L.S_ACT + 8] / self._fmax
+        o = self._obs
+        base_observation(st, out, self._fmax, o)
         k = N_BASE_OBS
         if cfg.preview:
             b = s.bank
@@ -506,9 +577,11 @@ class VehicleBatch:
             o[:, k:k + 8] = self.last_action
         if cfg.obs_noise > 0 and rngs is not None:
             for e, rng in enumerate(rngs):
-                o[e] += rng.normal(0.0, cfg.obs_noise, cfg.n_obs)
-        o = np.nan_to_num(o, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
-        return np.clip(o, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+                if rng is not None:
+                    o[e] += rng.normal(0.0, cfg.obs_noise, cfg.n_obs)
+        res = np.empty((self.n, cfg.n_obs), dtype=np.float32)
+        finite_clipped32(o, OBS_LIMIT, res)
+        return res
 
     def info_arrays(self) -> dict:
         """Per-vehicle step quantities as arrays (the single env takes row 0)."""

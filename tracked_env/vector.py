@@ -80,6 +80,10 @@ class _Batched:
             raise RuntimeError(f"{self.cfg.owner}.step called before reset")
         a = check_action(actions, self.n)
         reward, term, trunc, terms, flags = self.batch.step(a)
+        # copies: the batch's arrays are overwritten by the next step
+        reward, term, trunc = reward.copy(), term.copy(), trunc.copy()
+        terms = {k: v.copy() for k, v in terms.items()}
+        flags = {k: v.copy() for k, v in flags.items()}
         if autoreset is not None and autoreset.any():
             idx = np.flatnonzero(autoreset)
             self.batch.reset(idx, [self.rngs[e] for e in idx], None)
