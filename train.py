@@ -50,7 +50,8 @@ class TrainArgs:
     eval_freq: int = h("evaluate on held-out (test stream) terrains every this many steps (0: never)", default=20_000)
     eval_episodes: int = h("episodes per evaluation", default=4)
     checkpoint_freq: int = h("save a checkpoint every this many steps (0: never)", default=20_000)
-    resume: str = h("checkpoint .zip to resume from (its vecnormalize and replay buffer beside it)", default="")
+    resume: str = h("resume from a run folder or its checkpoints/ (the newest complete checkpoint), a step_* "
+                    "checkpoint folder, or a legacy checkpoint .zip", default="")
     progress: bool = h("show a progress bar", default=True)
     max_minutes: float = h("stop (and save) after this much wall time [min] (0: no limit)", default=0.0)
 
@@ -162,10 +163,15 @@ def train(a: TrainArgs) -> int:
         return _fail(f"--vec-env {a.vec_env!r}; valid: batched, dummy")
     if a.n_envs < 0 or a.n_envs > 4096:
         return _fail(f"--n-envs {a.n_envs} must be in [0, 4096] (0: the value in agents/hyperparams.yml)")
-    if a.resume and not Path(a.resume).exists():
-        return _fail(f"--resume {a.resume!r}: no such checkpoint")
+    ckpt = None
+    if a.resume:
+        from agents.sb3 import find_checkpoint
+        try:
+            ckpt = find_checkpoint(a.resume)
+        except ValueError as e:
+            return _fail(str(e))
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import VecNormalize
     torch.set_num_threads(max(1, (os.cpu_count() or 2) // 2))
@@ -176,16 +182,21 @@ def train(a: TrainArgs) -> int:
     out.mkdir(parents=True, exist_ok=True)
     venv = make_vec_env(a.vec_env, n_envs, a.terrain, "train", a.seed, a.episode_seconds, a.target_speed)
     ckpt_dir = out / "checkpoints"
-    if a.resume:
-        rz = Path(a.resume)
-        vn = rz.with_name(rz.name.replace(".zip", "").replace("model", "vecnormalize") + ".pkl")
-        vn_alt = rz.parent / rz.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
-        vn_path = vn if vn.exists() else vn_alt
-        venv = VecNormalize.load(str(vn_path), venv) if vn_path.exists() else VecNormalize(venv)
-        model = algo_class(a.algo).load(str(rz), env=venv, device="cpu")
-        rb = rz.parent / rz.name.replace("rl_model_", "rl_model_replay_buffer_").replace(".zip", ".pkl")
-        if hasattr(model, "load_replay_buffer") and rb.exists():
-            model.load_replay_buffer(str(rb))
+    if ckpt is not None:
+        # a checkpoint folder of write_checkpoint (or a legacy SB3 CheckpointCallback .zip with its files)
+        if ckpt.is_dir():
+            zp, vn_path, rb = ckpt / "model.zip", ckpt / "vecnormalize.pkl", ckpt / "replay_buffer.pkl"
+        else:
+            zp = ckpt
+            vn_path = ckpt.parent / ckpt.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+            rb = ckpt.parent / ckpt.name.replace("rl_model_", "rl_model_replay_buffer_").replace(".zip", ".pkl")
+        try:
+            venv = VecNormalize.load(str(vn_path), venv) if vn_path.exists() else VecNormalize(venv)
+            model = algo_class(a.algo).load(str(zp), env=venv, device="cpu")
+            if hasattr(model, "load_replay_buffer") and rb.exists():
+                model.load_replay_buffer(str(rb))
+        except Exception as e:
+            return _fail(f"--resume {a.resume!r}: the checkpoint could not be loaded ({type(e).__name__}: {e})")
         reset = False
     else:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=hp.get("gamma", 0.99))
@@ -215,16 +226,56 @@ def train(a: TrainArgs) -> int:
                         self.logger.record_mean(f"iso/{k}", m[k])
             return not (self.t_end and time.time() > self.t_end)
 
+    class Checkpoints(BaseCallback):
+        """agents.sb3.write_checkpoint every ``freq`` env steps, at the end of a rollout (SAC / TD3: every
+        step; PPO: every n_steps), complete or not there at all."""
+        def __init__(self, freq):
+            super().__init__()
+            self.freq, self.next = freq, None
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            # at the end of a rollout the replay buffer holds every transition counted in num_timesteps
+            if self.next is None:
+                self.next = (self.num_timesteps // self.freq + 1) * self.freq
+            if self.num_timesteps >= self.next:
+                write_checkpoint(self.model, self.model.get_env(), ckpt_dir)
+                self.next = (self.num_timesteps // self.freq + 1) * self.freq
+
+    class EvalCurve(BaseCallback):
+        """After each evaluation: one line (step, mean, std of the held-out reward) appended to eval/curve.jsonl
+        (a run killed mid-line leaves a partial last line, which readers skip), and the best model saved
+        atomically."""
+        def _on_step(self) -> bool:
+            from tracked_env.io_util import atomic_write_text
+            p = self.parent
+            ev = out / "eval"
+            ev.mkdir(exist_ok=True)
+            rewards = p.evaluations_results[-1] if p.evaluations_results else [p.last_mean_reward]
+            line = json.dumps({"step": int(self.num_timesteps), "mean_reward": float(np.mean(rewards)),
+                               "std_reward": float(np.std(rewards))})
+            with open(ev / "curve.jsonl", "a") as f:
+                f.write(line + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            if p.last_mean_reward >= p.best_mean_reward:
+                tmp = ev / ".tmp-best_model.zip"
+                self.model.save(str(tmp))
+                os.replace(tmp, ev / "best_model.zip")
+                atomic_write_text(str(ev / "best.json"), line + "\n")
+            return True
+
+    from agents.sb3 import write_checkpoint
     cbs = [MetricsToTB(time.time() + 60 * a.max_minutes if a.max_minutes > 0 else 0)]
     if a.checkpoint_freq > 0:
-        cbs.append(CheckpointCallback(max(1, a.checkpoint_freq // n_envs), str(ckpt_dir), save_vecnormalize=True,
-                                      save_replay_buffer=hasattr(model, "replay_buffer")))
+        cbs.append(Checkpoints(a.checkpoint_freq))
     if a.eval_freq > 0:
         eval_env = VecNormalize(make_vec_env(a.vec_env, 1, a.terrain, "test", 10_000 + a.seed, a.episode_seconds,
                                              a.target_speed), training=False, norm_reward=False)
         cbs.append(EvalCallback(eval_env, n_eval_episodes=a.eval_episodes, eval_freq=max(1, a.eval_freq // n_envs),
-                                best_model_save_path=str(out / "eval"), log_path=str(out / "eval"),
-                                deterministic=True, verbose=0))
+                                callback_after_eval=EvalCurve(), deterministic=True, verbose=0))
     t0 = time.time()
     try:
         model.learn(total_timesteps=a.timesteps, callback=CallbackList(cbs), reset_num_timesteps=reset,
@@ -237,7 +288,7 @@ def train(a: TrainArgs) -> int:
 
 
 def _save(model, venv, out: Path, a: TrainArgs) -> None:
-    """model.zip, vecnormalize.pkl, algo.txt and train_config.json, each written atomically."""
+    """model.zip, vecnormalize.pkl / .npz, algo.txt and train_config.json, each written atomically."""
     from tracked_env.io_util import atomic_write_text
     tmp = out / ".tmp-model.zip"
     model.save(str(tmp))
@@ -245,6 +296,8 @@ def _save(model, venv, out: Path, a: TrainArgs) -> None:
     tmpv = out / ".tmp-vecnormalize.pkl"
     venv.save(str(tmpv))
     os.replace(tmpv, out / "vecnormalize.pkl")
+    from agents.sb3 import save_normalizer
+    save_normalizer(venv, out / "vecnormalize.npz")
     atomic_write_text(str(out / "algo.txt"), a.algo + "\n")
     atomic_write_text(str(out / "train_config.json"), json.dumps(dataclasses.asdict(a), indent=1))
 

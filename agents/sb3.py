@@ -1,7 +1,24 @@
-"""SB3 models behind the shared ``predict`` interface, with their VecNormalize statistics."""
+"""SB3 models behind the shared ``predict`` interface, with their observation normaliser; safe loading and
+atomic checkpoints.
+
+Untrusted files.  An SB3 ``model.zip`` holds the network weights (``*.pth``, which SB3 reads with
+``torch.load(weights_only=True)``: no code runs) and a JSON ``data`` file in which some entries (the policy
+class, spaces, schedules, buffers of the last rollout) are cloudpickled: unpickling them can run code.
+``SB3Agent`` (and ``safe_load``) never unpickles them: it reads the JSON, rebuilds every pickled entry it
+knows from plain values (a Box from its shape and bounds, the algorithm's own MlpPolicy class, constant
+schedules) and passes them to SB3 as ``custom_objects``, which SB3 then does not deserialize; an entry it
+does not know is refused.  The observation normaliser is written as ``vecnormalize.npz`` (plain arrays,
+``allow_pickle=False``).  Where pickle is still used: SB3's ``VecNormalize.save/load`` (``vecnormalize.pkl``)
+and ``save_replay_buffer`` (``replay_buffer.pkl``), which ``train.py --resume`` reads: resume only from
+checkpoints you wrote yourself; ``SB3Agent(folder, trust=True)`` uses SB3's plain loading.
+"""
 from __future__ import annotations
 
+import json
+import os
 import pickle
+import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -9,22 +26,138 @@ import numpy as np
 from agents.base import as_batch
 
 ALGOS = ("PPO", "SAC", "TD3")
+NORM_FORMAT = "tracked-env-vecnormalize"
+NORM_VERSION = 1
 
 
 def algo_class(name: str):
     import stable_baselines3 as sb3
-    if name.upper() not in ALGOS:
+    if not isinstance(name, str) or name.upper() not in ALGOS:
         raise ValueError(f"algorithm = {name!r} is not supported; valid: {list(ALGOS)}")
     return getattr(sb3, name.upper())
 
 
+# ---- observation normaliser without pickle ----------------------------------------------------------------
+def save_normalizer(venv, path: "str | os.PathLike") -> None:
+    """The statistics of a ``VecNormalize`` as plain arrays in ``path`` (.npz), written atomically."""
+    path = Path(path)
+    arrays = {"format": np.array(NORM_FORMAT), "version": np.array(NORM_VERSION),
+              "obs_mean": venv.obs_rms.mean, "obs_var": venv.obs_rms.var, "obs_count": np.array(venv.obs_rms.count),
+              "ret_mean": np.array(venv.ret_rms.mean), "ret_var": np.array(venv.ret_rms.var),
+              "ret_count": np.array(venv.ret_rms.count), "clip_obs": np.array(venv.clip_obs),
+              "clip_reward": np.array(venv.clip_reward), "epsilon": np.array(venv.epsilon),
+              "gamma": np.array(venv.gamma), "norm_obs": np.array(venv.norm_obs),
+              "norm_reward": np.array(venv.norm_reward)}
+    tmp = path.with_name(".tmp-" + path.name)
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def load_normalizer(path: "str | os.PathLike") -> dict:
+    """The statistics written by ``save_normalizer``; a missing, truncated or foreign file raises ValueError."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"normaliser file {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+    except Exception as e:
+        raise ValueError(f"normaliser file {str(path)!r} could not be read ({type(e).__name__}: {e})") from None
+    if str(d.get("format", "")) != NORM_FORMAT:
+        raise ValueError(f"normaliser file {str(path)!r} is not a {NORM_FORMAT} file")
+    if int(d.get("version", -1)) != NORM_VERSION:
+        raise ValueError(f"normaliser file {str(path)!r} has version {int(d.get('version', -1))}; this tracked-env "
+                         f"reads version {NORM_VERSION}")
+    mean, var = np.asarray(d["obs_mean"], float), np.asarray(d["obs_var"], float)
+    if mean.shape != var.shape or not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)) and np.all(var >= 0)):
+        raise ValueError(f"normaliser file {str(path)!r}: obs_mean / obs_var must be finite, of one shape, var >= 0")
+    return {"mean": mean, "var": var, "clip_obs": float(d["clip_obs"]), "epsilon": float(d["epsilon"])}
+
+
+# ---- SB3 model.zip without unpickling ---------------------------------------------------------------------
+def _floats(text: str) -> np.ndarray:
+    if not isinstance(text, str) or "..." in text:
+        raise ValueError("not a complete array text")
+    return np.array([float(t) for t in text.replace("[", " ").replace("]", " ").split()], dtype=np.float64)
+
+
+def _box_from_json(key: str, entry: dict):
+    """A Box from the readable fields SB3 writes beside the pickled space (shape, dtype, bounds as text)."""
+    from gymnasium import spaces
+    try:
+        shape = entry["_shape"]
+        shape = tuple(int(x) for x in (json.loads(shape) if isinstance(shape, str) else shape))
+        lo, hi = _floats(entry["low"]), _floats(entry["high"])
+        if lo.size != int(np.prod(shape)) or hi.size != lo.size or entry.get("dtype") != "float32":
+            raise ValueError("bounds do not match the shape")
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"model.zip: {key} is not a float32 Box this loader can rebuild; load with trust=True "
+                         "only if you trust the file") from None
+    return spaces.Box(lo.reshape(shape).astype(np.float32), hi.reshape(shape).astype(np.float32), dtype=np.float32)
+
+
+def safe_custom_objects(zip_path: "str | os.PathLike", algo: str) -> dict:
+    """Plain replacements for every pickled entry of an SB3 ``model.zip`` (see the module docstring)."""
+    from stable_baselines3.common.buffers import ReplayBuffer
+    from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+    cls = algo_class(algo)
+    try:
+        with zipfile.ZipFile(zip_path) as z:
+            data = json.loads(z.read("data"))
+    except Exception as e:
+        raise ValueError(f"model file {str(zip_path)!r} could not be loaded ({type(e).__name__}: {e})") from None
+    out = {}
+    for key, entry in data.items():
+        if not (isinstance(entry, dict) and ":serialized:" in entry):
+            continue
+        if key in ("observation_space", "action_space"):
+            out[key] = _box_from_json(key, entry)
+        elif key == "policy_class":
+            out[key] = cls.policy_aliases["MlpPolicy"]
+        elif key in ("lr_schedule", "learning_rate", "clip_range", "clip_range_vf"):
+            out[key] = _constant(0.0)
+        elif key == "train_freq":
+            out[key] = TrainFreq(1, TrainFrequencyUnit.STEP)
+        elif key == "replay_buffer_class":
+            out[key] = ReplayBuffer
+        elif key in ("_last_obs", "_last_episode_starts", "_last_original_obs", "ep_info_buffer",
+                     "ep_success_buffer", "action_noise", "replay_buffer_kwargs", "rollout_buffer_class",
+                     "rollout_buffer_kwargs"):
+            out[key] = None
+        else:
+            raise ValueError(f"model file {str(zip_path)!r}: the pickled entry {key!r} has no safe replacement; "
+                             "load it with trust=True only if you trust the file")
+    return out
+
+
+class _constant:
+    """A picklable constant schedule."""
+
+    def __init__(self, v: float):
+        self.v = v
+
+    def __call__(self, _progress: float) -> float:
+        return self.v
+
+
+def safe_load(zip_path: "str | os.PathLike", algo: str):
+    """``algo.load`` without running code from the file (for prediction; not for resuming training)."""
+    cls = algo_class(algo)
+    custom = safe_custom_objects(zip_path, algo)
+    try:
+        return cls.load(str(zip_path), device="cpu", custom_objects=custom)
+    except Exception as e:
+        raise ValueError(f"model file {str(zip_path)!r} could not be loaded ({type(e).__name__}: {e})") from None
+
+
 class SB3Agent:
-    """A trained model (``model.zip``) and its observation normaliser (``vecnormalize.pkl``), in a folder.
+    """A trained model (``model.zip``) and its observation normaliser (``vecnormalize.npz``, or with
+    ``trust=True`` the pickled ``vecnormalize.pkl``) in a folder; ``predict`` as every controller."""
 
-    SB3's own loading uses pickle for the policy's metadata and the VecNormalize statistics: load only
-    models you trust (``README``, "Untrusted files")."""
-
-    def __init__(self, folder: "str | Path", algo: str | None = None):
+    def __init__(self, folder: "str | Path", algo: str | None = None, trust: bool = False):
         folder = Path(folder)
         zp = folder / "model.zip"
         if not zp.exists():
@@ -34,30 +167,104 @@ class SB3Agent:
         if algo is None:
             raise ValueError(f"{str(folder)!r}: no algo.txt; pass the algorithm name")
         cls = algo_class(algo)
-        try:
-            self.model = cls.load(str(zp), device="cpu")
-        except Exception as e:
-            raise ValueError(f"model file {str(zp)!r} could not be loaded ({type(e).__name__}: {e})") from None
-        self.obs_rms = None
-        vn = folder / "vecnormalize.pkl"
-        if vn.exists():
+        if trust:
             try:
-                with open(vn, "rb") as f:
+                self.model = cls.load(str(zp), device="cpu")
+            except Exception as e:
+                raise ValueError(f"model file {str(zp)!r} could not be loaded ({type(e).__name__}: {e})") from None
+        else:
+            self.model = safe_load(zp, algo)
+        self.obs_rms = None
+        npz, pkl = folder / "vecnormalize.npz", folder / "vecnormalize.pkl"
+        if npz.exists():
+            n = load_normalizer(npz)
+            self.mean, self.var, self.clip_obs, self.epsilon = n["mean"], n["var"], n["clip_obs"], n["epsilon"]
+            self.obs_rms = True
+        elif pkl.exists():
+            if not trust:
+                raise ValueError(f"{str(folder)!r} has only a pickled normaliser (vecnormalize.pkl); convert it with "
+                                 "agents.sb3.save_normalizer or load with trust=True if you trust the file")
+            try:
+                with open(pkl, "rb") as f:
                     v = pickle.load(f)
             except Exception as e:
-                raise ValueError(f"normaliser {str(vn)!r} could not be loaded ({type(e).__name__}: {e})") from None
-            self.obs_rms, self.clip_obs, self.epsilon = v.obs_rms, v.clip_obs, v.epsilon
+                raise ValueError(f"normaliser {str(pkl)!r} could not be loaded ({type(e).__name__}: {e})") from None
+            self.mean, self.var, self.clip_obs, self.epsilon = v.obs_rms.mean, v.obs_rms.var, v.clip_obs, v.epsilon
+            self.obs_rms = True
+        n_obs = self.model.observation_space.shape[0]
+        if self.obs_rms is not None and self.mean.shape != (n_obs,):
+            raise ValueError(f"{str(folder)!r}: normaliser for {self.mean.shape} observations, model for ({n_obs},)")
         self.name = f"sb3_{algo.lower()}"
 
     def normalize(self, o: np.ndarray) -> np.ndarray:
         if self.obs_rms is None:
             return o
-        return np.clip((o - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon), -self.clip_obs,
-                       self.clip_obs)
+        return np.clip((o - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip_obs, self.clip_obs)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         o, single = as_batch(obs)
+        if o.shape[-1] != self.model.observation_space.shape[0]:
+            raise ValueError(f"{self.name}.predict: observations of size {o.shape[-1]}, the model takes "
+                             f"{self.model.observation_space.shape[0]}")
         a, state = self.model.predict(self.normalize(o).astype(np.float32), state=state,
                                       episode_start=episode_start, deterministic=deterministic)
         a = np.clip(a, -1, 1).astype(np.float32)
         return (a[0] if single else a), state
+
+
+# ---- checkpoints that a kill cannot corrupt ----------------------------------------------------------------
+MANIFEST = "latest.json"
+
+
+def write_checkpoint(model, venv, folder: "str | Path", keep: int = 2) -> Path:
+    """``folder/step_<n>/`` with model.zip, vecnormalize.pkl + .npz, replay_buffer.pkl (off-policy models),
+    then ``folder/latest.json`` pointing at it.  The step folder is filled under a temporary name and
+    renamed when complete, the manifest is replaced atomically after that: a process killed at any moment
+    leaves the previous complete checkpoint as the manifest's target.  Keeps the newest ``keep``."""
+    from tracked_env.io_util import atomic_write_text
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    step = int(model.num_timesteps)
+    final = folder / f"step_{step:010d}"
+    tmp = folder / f".tmp-step_{step:010d}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    model.save(str(tmp / "model.zip"))
+    venv.save(str(tmp / "vecnormalize.pkl"))
+    save_normalizer(venv, tmp / "vecnormalize.npz")
+    if hasattr(model, "replay_buffer") and model.replay_buffer is not None:
+        model.save_replay_buffer(str(tmp / "replay_buffer.pkl"))
+    for p in tmp.iterdir():
+        with open(p, "rb") as f:
+            os.fsync(f.fileno())
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    atomic_write_text(str(folder / MANIFEST), json.dumps({"step": step, "dir": final.name}) + "\n")
+    done = sorted(p for p in folder.glob("step_*") if p.is_dir())
+    for old in done[:-keep]:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def find_checkpoint(path: "str | Path") -> Path:
+    """A checkpoint folder from a checkpoint folder, a checkpoints/ folder or a run folder (its manifest),
+    or a legacy ``*.zip``; ValueError when there is none complete."""
+    p = Path(path)
+    if p.is_file() and p.suffix == ".zip":
+        return p
+    for base in (p, p / "checkpoints"):
+        m = base / MANIFEST
+        if m.is_file():
+            try:
+                d = json.loads(m.read_text())
+                target = base / d["dir"]
+            except (ValueError, KeyError, TypeError):
+                raise ValueError(f"checkpoint manifest {str(m)!r} is unreadable") from None
+            if (target / "model.zip").is_file():
+                return target
+            raise ValueError(f"checkpoint manifest {str(m)!r} points at {str(target)!r}, which is incomplete")
+    if (p / "model.zip").is_file():
+        return p
+    raise ValueError(f"--resume {str(path)!r}: no complete checkpoint there (no {MANIFEST}, no model.zip)")

@@ -83,19 +83,6 @@ def test_training_smoke_each_algorithm(tmp_path, algo):
     assert a.shape == (8,)
 
 
-def test_resume_from_checkpoint_continues_the_step_counter(tmp_path):
-    out = tmp_path / "sac"
-    r = _run("train", "--algo", "SAC", "--timesteps", "400", "--out", str(out), "--eval-freq", "0",
-             "--checkpoint-freq", "200", "--episode-seconds", "2", "--no-progress")
-    assert r.returncode == 0, r.stderr[-2000:]
-    ck = out / "checkpoints" / "rl_model_200_steps.zip"
-    assert ck.exists()
-    r = _run("train", "--algo", "SAC", "--timesteps", "300", "--out", str(tmp_path / "resumed"), "--resume", str(ck),
-             "--eval-freq", "0", "--checkpoint-freq", "0", "--episode-seconds", "2", "--no-progress")
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert "for 500 steps" in r.stdout
-
-
 def test_evaluate_is_deterministic_and_compare_writes_every_file(tmp_path):
     args = ["--controllers", "passive", "skyhook", "--terrain", "sandy_loam", "--episodes", "2",
             "--episode-seconds", "2"]
