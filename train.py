@@ -159,6 +159,16 @@ def train(a: TrainArgs) -> int:
             return _fail(f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}")
     if a.timesteps < 1:
         return _fail(f"--timesteps {a.timesteps} must be >= 1")
+    err = _check_common(a)
+    if err:
+        return _fail(err)
+    for name in ("eval_freq", "checkpoint_freq"):
+        if getattr(a, name) < 0:
+            return _fail(f"--{name.replace('_', '-')} {getattr(a, name)} must be >= 0 (0: never)")
+    if a.eval_episodes < 1:
+        return _fail(f"--eval-episodes {a.eval_episodes} must be >= 1")
+    if not (math.isfinite(a.max_minutes) and a.max_minutes >= 0):
+        return _fail(f"--max-minutes {a.max_minutes} must be >= 0 (0: no limit)")
     if a.vec_env not in ("batched", "dummy"):
         return _fail(f"--vec-env {a.vec_env!r}; valid: batched, dummy")
     if a.n_envs < 0 or a.n_envs > 4096:
@@ -412,6 +422,17 @@ def _write_outputs(out: Path, rows: list, summary: dict) -> None:
     atomic_write_text(str(out / "table.md"), "\n".join(lines) + "\n")
 
 
+def _check_common(a) -> str | None:
+    """The arguments every command with episodes shares: ranges as the env's."""
+    if not (math.isfinite(a.episode_seconds) and 0.1 <= a.episode_seconds <= 3600):
+        return f"--episode-seconds {a.episode_seconds} must be in [0.1, 3600] s"
+    if not (math.isfinite(a.target_speed) and 0 <= a.target_speed <= 20):
+        return f"--target-speed {a.target_speed} must be in [0, 20] m/s"
+    if not 0 <= a.seed < 2 ** 62:
+        return f"--seed {a.seed} must be in [0, 2**62)"
+    return None
+
+
 def _check_eval_args(a: EvalArgs) -> str | None:
     from terrains import PRESETS
     for p in a.terrain:
@@ -419,9 +440,7 @@ def _check_eval_args(a: EvalArgs) -> str | None:
             return f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}"
     if a.episodes < 1:
         return f"--episodes {a.episodes} must be >= 1"
-    if not (a.episode_seconds > 0 and math.isfinite(a.episode_seconds)):
-        return f"--episode-seconds {a.episode_seconds} must be > 0"
-    return None
+    return _check_common(a)
 
 
 def _load_controllers(specs) -> dict:
@@ -486,6 +505,18 @@ def main(argv: list[str] | None = None) -> int:
                             ("obstacle", ObstacleArgs, "the six-obstacle rigid street")):
         _add(sub.add_parser(name, help=text, description=(cls.__doc__ or text)), cls)
     ns = ap.parse_args(argv)
+    if getattr(ns, "out", None):
+        try:
+            Path(ns.out).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            return _fail(f"--out {ns.out!r} cannot be created ({e.strerror})")
+    try:
+        return _dispatch(ns)
+    except ValueError as e:           # invalid input found below the CLI checks: the message, not a traceback
+        return _fail(str(e))
+
+
+def _dispatch(ns) -> int:
     kw = {k: v for k, v in vars(ns).items() if k != "cmd"}
     if ns.cmd == "train":
         return train(TrainArgs(**kw))

@@ -148,6 +148,14 @@ class MultiPassState:
         return n
 
 
+def _as_float_grid(name: str, arr) -> np.ndarray:
+    """A real-valued float64 array, or ValueError naming the field (strings, objects, complex numbers)."""
+    a = np.asarray(arr)
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"Terrain.{name} must hold real numbers [m], got dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
 def _check_grid(name: str, arr: np.ndarray, shape: tuple[int, int]) -> None:
     if arr.shape != shape:
         raise ValueError(f"Terrain.{name} has shape {arr.shape}, elevation has {shape}; they must match")
@@ -170,7 +178,7 @@ class Terrain:
                  soil_index: np.ndarray | None = None, origin: tuple[float, float] = (0.0, 0.0),
                  soil_scale: np.ndarray | None = None, base_rut: np.ndarray | None = None,
                  course: np.ndarray | None = None, course_closed: bool = False, name: str = "terrain"):
-        elevation = np.asarray(elevation, dtype=np.float64)
+        elevation = _as_float_grid("elevation", elevation)
         if elevation.ndim != 2 or elevation.shape[0] < 2 or elevation.shape[1] < 2:
             raise ValueError(f"Terrain.elevation must be a 2-D array of at least 2x2 nodes, got shape "
                              f"{elevation.shape}")
@@ -195,7 +203,7 @@ class Terrain:
                              f"[{soil_index.min()}, {soil_index.max()}]")
         if soil_scale is None:
             soil_scale = np.ones(shape)
-        soil_scale = np.asarray(soil_scale, dtype=np.float64)
+        soil_scale = _as_float_grid('soil_scale', soil_scale)
         _check_grid("soil_scale", soil_scale, shape)
         if soil_scale.min() <= 0:
             raise ValueError(f"Terrain.soil_scale must be > 0 everywhere, got minimum {soil_scale.min()}")
@@ -228,7 +236,7 @@ class Terrain:
         self.course_closed = bool(course_closed)
         self.base_rut = None
         if base_rut is not None:
-            base_rut = np.asarray(base_rut, dtype=np.float32)
+            base_rut = _as_float_grid('base_rut', base_rut).astype(np.float32)
             _check_grid("base_rut", base_rut, shape)
             if base_rut.min() < 0:
                 raise ValueError("Terrain.base_rut must be >= 0 [m]")

@@ -134,15 +134,28 @@ class EnvConfig:
             (8 if self.previous_action else 0)
 
 
+def check_seed(seed: Any, what: str = "reset seed") -> int | None:
+    """None or an integer in [0, 2**63 - 1] (ValueError otherwise)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2 ** 63:
+        raise ValueError(f"{what} = {seed!r} must be None or an integer in [0, 2**63 - 1]")
+    return int(seed)
+
+
 def check_action(a: Any, n_envs: int | None) -> np.ndarray:
     """Actions as float64, shape (8,) or (n_envs, 8), finite (ValueError otherwise), clipped to [-1, 1]."""
     want = (8,) if n_envs is None else (n_envs, 8)
     if isinstance(a, (str, bytes, dict)):
         raise ValueError(f"action must be a numeric array of shape {want}, got {type(a).__name__}")
     try:
-        arr = np.asarray(a, dtype=np.float64)
+        raw = np.asarray(a)
     except (TypeError, ValueError) as err:
         raise ValueError(f"action must be a numeric array of shape {want}: {err}") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"action must hold real numbers (integer or float dtype), got dtype {raw.dtype}; "
+                         f"shape {want}, values in [-1, 1]")
+    arr = raw.astype(np.float64)
     if arr.shape != want:
         raise ValueError(f"action must have shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -446,6 +459,8 @@ class VehicleBatch:
 
     # reset --------------------------------------------------------------------------------------------
     def check_options(self, options: dict | None) -> dict:
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict (keys {list(RESET_KEYS)}), got {type(options).__name__}")
         options = dict(options or {})
         unknown = sorted(set(options) - set(RESET_KEYS))
         if unknown:

@@ -44,7 +44,7 @@ import numpy as np
 from gymnasium import spaces
 
 from tracked_env.batch import (DEFAULT_REWARD_WEIGHTS, N_BASE_OBS, OBS_LIMIT, TERMS, EnvConfig, VehicleBatch,
-                               check_action)
+                               check_action, check_seed)
 from tracked_env.params import VehicleParams
 
 __all__ = ["DEFAULT_REWARD_WEIGHTS", "N_BASE_OBS", "OBS_LIMIT", "TrackedVehicleEnv"]
@@ -93,8 +93,8 @@ class TrackedVehicleEnv(gym.Env):
         return self.batch.terrain_of(0)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
         options = self.batch.check_options(options)
+        super().reset(seed=check_seed(seed))
         self.batch.reset([0], [self.np_random], options)
         return self._observation(), self._info(None)
 

@@ -58,6 +58,11 @@ def _validate(obj: Any, sizes: dict[str, int] | None = None) -> None:
         if "range" not in f.metadata:
             continue
         value = getattr(obj, f.name)
+        if isinstance(f.default, tuple) and not isinstance(value, (tuple, list, np.ndarray)):
+            raise ValueError(f"{owner}.{f.name} must be a sequence of {len(f.default)} numbers in "
+                             f"{f.metadata['unit']}, got {value!r}; valid range per entry {_range_text(f.metadata)}")
+        if isinstance(value, np.ndarray) and value.ndim != 1:
+            raise ValueError(f"{owner}.{f.name} must be a flat sequence, got an array of shape {value.shape}")
         if isinstance(value, (tuple, list, np.ndarray)):
             want = (sizes or {}).get(f.name)
             if want is not None and len(value) != want:

@@ -31,7 +31,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from tracked_env.batch import OBS_LIMIT, TERMS, EnvConfig, VehicleBatch, check_action
+from tracked_env.batch import OBS_LIMIT, TERMS, EnvConfig, VehicleBatch, check_action, check_seed
 
 MODES = {**{m.value: m for m in AutoresetMode}, "next_step": AutoresetMode.NEXT_STEP,
          "same_step": AutoresetMode.SAME_STEP, "disabled": AutoresetMode.DISABLED}
@@ -58,10 +58,11 @@ class _Batched:
         if seed is None:
             return [None] * self.n
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            if seed < 0:
-                raise ValueError(f"reset seed = {seed} must be >= 0")
+            check_seed(seed)
             return [int(seed) + i for i in range(self.n)]
-        seeds = list(seed)
+        if not isinstance(seed, (list, tuple, np.ndarray)):
+            raise ValueError(f"reset seed = {seed!r} must be None, an integer >= 0 or a list of num_envs of them")
+        seeds = [check_seed(s, "reset seed[i]") for s in seed]
         if len(seeds) != self.n:
             raise ValueError(f"reset seed: a list of {len(seeds)} seeds for num_envs = {self.n}")
         return seeds
