@@ -48,24 +48,15 @@ def save_normalizer(venv, path: "str | os.PathLike") -> None:
               "clip_reward": np.array(venv.clip_reward), "epsilon": np.array(venv.epsilon),
               "gamma": np.array(venv.gamma), "norm_obs": np.array(venv.norm_obs),
               "norm_reward": np.array(venv.norm_reward)}
-    tmp = path.with_name(".tmp-" + path.name)
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    from tracked_env.io_util import atomic_savez
+    atomic_savez(path, **arrays)
 
 
 def load_normalizer(path: "str | os.PathLike") -> dict:
     """The statistics written by ``save_normalizer``; a missing, truncated or foreign file raises ValueError."""
+    from tracked_env.io_util import read_npz
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"normaliser file {str(path)!r} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
-    except Exception as e:
-        raise ValueError(f"normaliser file {str(path)!r} could not be read ({type(e).__name__}: {e})") from None
+    d = read_npz(path, "normaliser")
     if str(d.get("format", "")) != NORM_FORMAT:
         raise ValueError(f"normaliser file {str(path)!r} is not a {NORM_FORMAT} file")
     if int(d.get("version", -1)) != NORM_VERSION:

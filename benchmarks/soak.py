@@ -21,13 +21,8 @@ import time
 
 import numpy as np
 
+from common import rss_mb
 
-def rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
 
 
 def phase(envs, steps: int, keep_ruts: bool, rng) -> dict:

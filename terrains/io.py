@@ -41,26 +41,16 @@ def save(terrain: Terrain, path: "str | os.PathLike") -> Path:
         arrays["base_rut"] = terrain.base_rut
     if terrain.course is not None:
         arrays["course"] = terrain.course
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(".tmp-" + path.name)
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    from tracked_env.io_util import atomic_savez
+    atomic_savez(path, compressed=True, **arrays)
     return path
 
 
 def load(path: "str | os.PathLike") -> Terrain:
     """Read a terrain written by ``save``; a missing, truncated or foreign file raises ValueError."""
+    from tracked_env.io_util import read_npz
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"terrain file {str(path)!r} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except Exception as e:  # zipfile.BadZipFile, EOFError, ValueError (pickled content) ...
-        raise ValueError(f"terrain file {str(path)!r} is not a readable .npz ({type(e).__name__}: {e})") from None
+    data = read_npz(path, "terrain")
     if "meta" not in data:
         raise ValueError(f"terrain file {str(path)!r} has no 'meta' entry: not a tracked-env terrain")
     try:

@@ -30,3 +30,32 @@ def atomic_savefig(fig, path, dpi: int = 100):
     fig.savefig(tmp, dpi=dpi, format="png")
     os.replace(tmp, path)
     return path
+
+
+def atomic_savez(path, compressed: bool = False, **arrays) -> None:
+    """``numpy.savez`` (or ``savez_compressed``) to ``path`` atomically, fsynced before the rename."""
+    import numpy as np
+    from pathlib import Path
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(".tmp-" + path.name)
+    with open(tmp, "wb") as f:
+        (np.savez_compressed if compressed else np.savez)(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_npz(path, what: str) -> dict:
+    """Every array of an ``.npz`` without unpickling (``allow_pickle=False``); ValueError naming ``what`` when
+    the file is missing, truncated, not an npz, or holds pickled objects."""
+    import numpy as np
+    from pathlib import Path
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"{what} file {str(path)!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as e:  # zipfile.BadZipFile, EOFError, ValueError (pickled content) ...
+        raise ValueError(f"{what} file {str(path)!r} could not be read as .npz ({type(e).__name__}: {e})") from None

@@ -132,7 +132,7 @@ def test_bad_terrain_files_raise(tmp_path):
         tio.load(tmp_path / "none.npz")
     p = tio.save(make("flat_rigid", np.random.default_rng(0)), tmp_path / "t.npz")
     (tmp_path / "trunc.npz").write_bytes(p.read_bytes()[:200])
-    with pytest.raises(ValueError, match="not a readable"):
+    with pytest.raises(ValueError, match="could not be read as .npz"):
         tio.load(tmp_path / "trunc.npz")
     np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
     with pytest.raises(ValueError, match="meta"):
