@@ -63,7 +63,7 @@ class TrackedVehicleEnv(gym.Env):
                  obs_noise: float = 0.0, preview: bool = False, preview_points: int = 10,
                  preview_step_m: float = 0.5, previous_action: bool = False, tilt_limit: float = 0.8,
                  vehicle: VehicleParams | None = None, split: str = "train", terrain_seed: int = 0,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, episodes_per_terrain: int = 1):
         super().__init__()
         cfg = EnvConfig("TrackedVehicleEnv", terrain=terrain, target_speed=target_speed,
                         episode_seconds=episode_seconds, control_dt=control_dt, sim_dt=sim_dt,
@@ -82,7 +82,9 @@ class TrackedVehicleEnv(gym.Env):
             setattr(self, name, getattr(cfg, name))
         self.observation_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (cfg.n_obs,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (8,), dtype=np.float32)
-        self.batch = VehicleBatch(cfg, 1)
+        # episodes_per_terrain > 1: a drawn terrain serves that many episodes (fresh soil each time unless
+        # keep_ruts), which saves its generation (0.2-0.6 s) on all but the first
+        self.batch = VehicleBatch(cfg, 1, episodes_per_terrain=episodes_per_terrain)
 
     @property
     def sim(self):

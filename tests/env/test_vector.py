@@ -206,3 +206,15 @@ def test_sb3_vec_env_contract_terminal_observation_and_learn():
     vn = VecNormalize(VecMonitor(TrackedVecEnv(2, terrain="flat_rigid", episode_seconds=0.5)))
     PPO("MlpPolicy", vn, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu").learn(64)
     SAC("MlpPolicy", vn, learning_starts=16, batch_size=16, seed=0, device="cpu").learn(48)
+
+
+def test_single_env_reuses_a_terrain_for_episodes_per_terrain_episodes():
+    env = TrackedVehicleEnv(terrain="flat_rigid", episode_seconds=0.2, episodes_per_terrain=2)
+    env.reset(seed=0)
+    t1 = env.terrain
+    env.reset()
+    assert env.terrain is t1 and env.batch.draws == 1
+    env.reset()
+    assert env.terrain is not t1 and env.batch.draws == 2
+    with pytest.raises(ValueError, match="episodes_per_terrain"):
+        TrackedVehicleEnv(terrain="flat_rigid", episodes_per_terrain=0)
