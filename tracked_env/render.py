@@ -55,10 +55,12 @@ def _circle(img, cx, cy, r, color, width=2):
         _line(img, px[i], py[i], px[i + 1], py[i + 1], color, width)
 
 
-def frame(sim, terrain, vp: VehicleParams) -> np.ndarray:
+def frame(sim, terrain, vp: VehicleParams, env: int = 0) -> np.ndarray:
+    """The (240, 640, 3) uint8 frame of vehicle ``env`` of ``sim`` on ``terrain`` (its terrain slot)."""
     img = np.empty((H, W, 3), np.uint8)
     img[:] = SKY
-    st, out = sim.state[0], sim.out[0]
+    st, out = sim.state[env], sim.out[env]
+    stt = sim.state_of(env)
     x, y, z = st[L.S_POS:L.S_POS + 3]
     roll, pitch, yaw = out[L.O_EULER:L.O_EULER + 3]
     cy_, sy_ = math.cos(yaw), math.sin(yaw)
@@ -80,7 +82,7 @@ def frame(sim, terrain, vp: VehicleParams) -> np.ndarray:
         if xmin <= px <= xmax and ymin <= py <= ymax:
             h0 = terrain.height(px, py)
             orig.append(sv(s, h0))
-            cur.append(sv(s, h0 - terrain.rut_at(px, py)))
+            cur.append(sv(s, h0 - terrain.rut_at(px, py, stt)))
     if cur:
         poly = cur + [(cur[-1][0], H), (cur[0][0], H)]
         _polygon(img, poly, np.array([170, 140, 100], np.uint8))
@@ -122,7 +124,6 @@ def frame(sim, terrain, vp: VehicleParams) -> np.ndarray:
     cell = terrain.cell_m
     ii = np.clip(((gx - xmin) / cell).round().astype(int), 0, terrain.shape[0] - 1)
     jj = np.clip(((gy - ymin) / cell).round().astype(int), 0, terrain.shape[1] - 1)
-    stt = terrain.state
     tm = stt.tile_map
     I, J = np.meshgrid(ii, jj)
     slot = tm[I >> 5, J >> 5]

@@ -103,7 +103,7 @@ class TrackedVectorEnv(_Batched, gym.vector.VectorEnv):
     "same_step" (final observation and info in ``info["final_obs"]`` / ``info["final_info"]``) or
     "disabled" (reset finished sub-envs with ``reset(options={"reset_mask": mask})``)."""
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
                  n_terrains: int | None = None, episodes_per_terrain: int | None = None,
@@ -111,14 +111,13 @@ class TrackedVectorEnv(_Batched, gym.vector.VectorEnv):
         mode = MODES.get(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
         if not isinstance(mode, AutoresetMode):
             raise ValueError(f"TrackedVectorEnv.autoreset_mode = {autoreset_mode!r}; valid: {sorted(MODES)}")
-        if render_mode is not None:
-            raise ValueError(f"TrackedVectorEnv.render_mode = {render_mode!r}: the vector env does not render; "
-                             "render a TrackedVehicleEnv")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"TrackedVectorEnv.render_mode = {render_mode!r}; valid: None, 'rgb_array'")
         self._setup("TrackedVectorEnv", num_envs, n_terrains, episodes_per_terrain, max_episode_steps, env_kwargs)
         self.num_envs = self.n
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
-        self.render_mode = None
+        self.render_mode = render_mode
         self.single_observation_space = self.single_obs_space
         self.single_action_space = self.single_act_space
         self.observation_space = batch_space(self.single_observation_space, self.n)
@@ -180,6 +179,14 @@ class TrackedVectorEnv(_Batched, gym.vector.VectorEnv):
         if done.any():
             info["episode_metrics"], info["_episode_metrics"] = _metrics_arrays(self.batch, done), done.copy()
         return info
+
+    def render(self):
+        """``render_mode="rgb_array"``: a tuple of one (240, 640, 3) uint8 frame per sub-env (~11 ms each)."""
+        if self.render_mode != "rgb_array" or self.batch.sim is None:
+            return None
+        from tracked_env.render import frame
+        b = self.batch
+        return tuple(frame(b.sim, b.terrain_of(e), self.cfg.vehicle, e) for e in range(self.n))
 
     def close_extras(self, **kwargs):
         pass

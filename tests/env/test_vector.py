@@ -218,3 +218,20 @@ def test_single_env_reuses_a_terrain_for_episodes_per_terrain_episodes():
     assert env.terrain is not t1 and env.batch.draws == 2
     with pytest.raises(ValueError, match="episodes_per_terrain"):
         TrackedVehicleEnv(terrain="flat_rigid", episodes_per_terrain=0)
+
+
+def test_vector_env_renders_one_frame_per_sub_env():
+    envs = _vec(2, terrain="sandy_loam", episode_seconds=1.0, render_mode="rgb_array")
+    envs.reset(seed=0)
+    for _ in range(30):
+        envs.step(np.zeros((2, 8), np.float32))
+    frames = envs.render()
+    assert len(frames) == 2 and all(f.shape == (240, 640, 3) and f.dtype == np.uint8 for f in frames)
+    assert not np.array_equal(frames[0], frames[1])               # two terrains, two vehicles
+    single = TrackedVehicleEnv(terrain="sandy_loam", episode_seconds=1.0, render_mode="rgb_array")
+    single.reset(seed=0)
+    for _ in range(30):
+        single.step(np.zeros(8, np.float32))
+    assert np.array_equal(single.render(), frames[0])             # sub-env 0 is the single env seeded 0
+    with pytest.raises(ValueError, match="render_mode"):
+        _vec(2, render_mode="human")
