@@ -27,7 +27,7 @@ TD3:
 PPO:
   policy: MlpPolicy
   learning_rate: 3.0e-4
-  n_steps: 1024
+  n_steps: 256
   batch_size: 256
   n_epochs: 10
   gamma: 0.98
@@ -35,4 +35,6 @@ PPO:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: {net_arch: {pi: [128, 128], vf: [128, 128]}}
-  n_envs: 4
+  # 16 envs x 256 steps: rl-zoo's 4096-transition rollout, collected by the batched TrackedVecEnv in one numba
+  # call per step; measured 4400 env steps/s in PPO training against 1950 with 4 x 1024 (2 cores)
+  n_envs: 16

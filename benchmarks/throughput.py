@@ -17,8 +17,9 @@ What is measured
   the Gymnasium info dicts; the reset split into terrain generation and settling.
 - HalfCheetah-v5: single env and ``make_vec(..., "sync")`` with 8 envs, random actions.
 - SB3: SAC (agents/hyperparams.yml: 256x256, batch 256, 1 gradient step per env step, 1 env) and PPO
-  (n_steps 1024 x 4 envs, 10 epochs, batch 256) learning on the batched ``TrackedVecEnv`` with a timing
-  wrapper: wall time in the env (step + reset) against the total.
+  (16 envs x n_steps 256, 10 epochs, batch 256) learning on the batched ``TrackedVecEnv`` with a timing
+  wrapper: wall time in the env (step + autoresets) against the total, after a warm-up (the first reset's
+  terrain draws, SAC's 200 random steps) that is not counted.
 """
 from __future__ import annotations
 
@@ -200,21 +201,24 @@ def case_sb3(algo: str, terrain: str, quick: bool) -> dict:
     venv.seed(0)
     if algo == "SAC":
         hp["learning_starts"] = 200
-        steps = 600 if quick else 3000
+        warm, steps = 300, (300 if quick else 2000)
         model = SAC("MlpPolicy", venv, seed=0, device="cpu", **hp)
     else:
-        steps = (1 if quick else 2) * hp["n_steps"] * n_envs
+        rollout = hp["n_steps"] * n_envs
+        warm, steps = rollout, (1 if quick else 3) * rollout
         model = PPO("MlpPolicy", venv, seed=0, device="cpu", **hp)
+    model.learn(warm)                       # the first reset (terrain draws) and SAC's random warm-up
+    timed.t = 0.0
     t0 = time.perf_counter()
-    model.learn(steps)
+    model.learn(steps, reset_num_timesteps=False)
     wall = time.perf_counter() - t0
-    out = {"case": f"sb3_{algo.lower()}", "n_envs": n_envs, "env_steps": int(model.num_timesteps),
+    out = {"case": f"sb3_{algo.lower()}", "n_envs": n_envs, "env_steps": int(steps),
            "wall_s": wall, "env_s": timed.t, "env_fraction": timed.t / wall,
-           "env_steps_per_s_in_training": model.num_timesteps / wall}
+           "env_steps_per_s_in_training": steps / wall}
     if algo == "SAC":
-        out["gradient_steps_per_s"] = (model.num_timesteps - hp["learning_starts"]) / max(1e-9, wall - timed.t)
+        out["gradient_steps_per_s"] = steps / max(1e-9, wall - timed.t)
     else:
-        out["update_s_per_rollout"] = (wall - timed.t) / max(1, steps // (hp["n_steps"] * n_envs))
+        out["update_s_per_rollout"] = (wall - timed.t) / max(1, steps // rollout)
     return out
 
 
