@@ -116,14 +116,9 @@ class MultiPassState:
             raise ValueError(f"MultiPassState.write_dense: grids {rut.shape}, {p_max.shape} must be {self.shape}")
         if np.any(~np.isfinite(rut)) or np.any(rut < 0):
             raise ValueError("MultiPassState.write_dense: rut depths must be finite and >= 0")
-        nx, ny = self.shape
         ntx, nty = self.tile_map.shape
-        need = []
-        for ti in range(ntx):
-            for tj in range(nty):
-                blk = rut[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
-                if np.any(blk > 0) and self.tile_map[ti, tj] < 0:
-                    need.append((ti, tj))
+        occupied = _tiles_with_positive(rut, ntx, nty)
+        need = list(zip(*np.nonzero(occupied & (self.tile_map < 0))))     # row-major, as the tile loop was
         if self.tiles_used + len(need) > self.capacity:
             raise ValueError(f"MultiPassState.write_dense: needs {self.tiles_used + len(need)} tiles, pool has "
                              f"{self.capacity}; grow it first")
@@ -140,12 +135,14 @@ class MultiPassState:
 
     def tiles_needed(self, rut: np.ndarray) -> int:
         ntx, nty = self.tile_map.shape
-        n = 0
-        for ti in range(ntx):
-            for tj in range(nty):
-                if np.any(rut[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE] > 0):
-                    n += 1
-        return n
+        return int(_tiles_with_positive(rut, ntx, nty).sum())
+
+
+def _tiles_with_positive(grid: np.ndarray, ntx: int, nty: int) -> np.ndarray:
+    """(ntx, nty) bool: which 32 x 32 tiles of ``grid`` hold a value > 0 (one pass, no loop over tiles)."""
+    pad = np.zeros((ntx * TILE, nty * TILE), dtype=bool)
+    pad[:grid.shape[0], :grid.shape[1]] = grid > 0
+    return pad.reshape(ntx, TILE, nty, TILE).any(axis=(1, 3))
 
 
 def _as_float_grid(name: str, arr) -> np.ndarray:

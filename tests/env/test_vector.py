@@ -235,3 +235,18 @@ def test_vector_env_renders_one_frame_per_sub_env():
     assert np.array_equal(single.render(), frames[0])             # sub-env 0 is the single env seeded 0
     with pytest.raises(ValueError, match="render_mode"):
         _vec(2, render_mode="human")
+
+
+def test_presets_of_different_sizes_share_one_padded_bank():
+    envs = _vec(4, terrain=["flat_rigid", "driving_area"], episode_seconds=0.3, n_terrains=2,
+                episodes_per_terrain=1)
+    envs.reset(seed=1)
+    shapes = set()
+    for _ in range(60):
+        o, r, *_ = envs.step(np.random.default_rng(0).uniform(-1, 1, (4, 8)).astype(np.float32))
+        assert np.all(np.isfinite(o)) and np.all(np.isfinite(r))
+        shapes |= {envs.batch.terrain_of(e).shape for e in range(4)}
+    bank = envs.batch.sim.bank
+    assert len(shapes) == 2                                          # both presets were driven on
+    assert bank.shape == tuple(max(s[i] for s in shapes) for i in range(2))
+    assert not any(envs.batch.sim.status(e)["off_map"] for e in range(4))
