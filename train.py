@@ -255,7 +255,7 @@ def train(a: TrainArgs) -> int:
                 self.next = (self.num_timesteps // self.freq + 1) * self.freq
 
     class EvalCurve(BaseCallback):
-        """After each evaluation: one line (step, mean, std of the held-out reward) appended to eval/curve.jsonl
+        """After each evaluation: one line (step, mean held-out reward, episodes) appended to eval/curve.jsonl
         (a run killed mid-line leaves a partial last line, which readers skip), and the best model saved
         atomically."""
         def _on_step(self) -> bool:
@@ -263,9 +263,9 @@ def train(a: TrainArgs) -> int:
             p = self.parent
             ev = out / "eval"
             ev.mkdir(exist_ok=True)
-            rewards = p.evaluations_results[-1] if p.evaluations_results else [p.last_mean_reward]
-            line = json.dumps({"step": int(self.num_timesteps), "mean_reward": float(np.mean(rewards)),
-                               "std_reward": float(np.std(rewards))})
+            rec = {"step": int(self.num_timesteps), "mean_reward": float(p.last_mean_reward),
+                   "episodes": int(p.n_eval_episodes)}
+            line = json.dumps(rec)
             with open(ev / "curve.jsonl", "a") as f:
                 f.write(line + "\n")
                 f.flush()
