@@ -41,6 +41,8 @@ class TrainArgs:
     n_envs: int = h("parallel environments (0: the value in agents/hyperparams.yml)", default=0)
     vec_env: str = h("batched: all envs in one numba call (tracked_env.sb3_vec.TrackedVecEnv); dummy: SB3's "
                      "DummyVecEnv of single envs", default="batched")
+    episodes_per_terrain: int = h("batched: episodes each terrain draw serves (a draw costs 0.2-0.6 s, as much "
+                                  "as ~1500 env steps; fresh soil every episode)", default=4)
     seed: int = h("random seed (policy, environments, terrain train stream)", default=0)
     terrain: list = h("terrain presets to train on (one drawn per episode, train seed stream)",
                       default_factory=lambda: list(TRAIN_PRESETS))
@@ -113,13 +115,14 @@ def _fail(msg: str) -> int:
 
 # ---- environments -----------------------------------------------------------------------------------------
 def make_vec_env(kind: str, n_envs: int, terrain, split: str, seed: int, episode_seconds: float,
-                 target_speed: float):
+                 target_speed: float, episodes_per_terrain: int | None = None):
     """A monitored SB3 VecEnv of ``n_envs`` TrackedVehicle-v0 sub-envs with episode metrics in the infos."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
     if kind == "batched":
         from tracked_env.sb3_vec import TrackedVecEnv
         venv = VecMonitor(TrackedVecEnv(n_envs, terrain=list(terrain), split=split, terrain_seed=seed,
-                                        episode_seconds=episode_seconds, target_speed=target_speed))
+                                        episode_seconds=episode_seconds, target_speed=target_speed,
+                                        episodes_per_terrain=episodes_per_terrain))
     else:
         venv = DummyVecEnv([make_env(terrain, split, seed + i, episode_seconds, target_speed)
                             for i in range(n_envs)])
@@ -169,6 +172,8 @@ def train(a: TrainArgs) -> int:
         return _fail(f"--eval-episodes {a.eval_episodes} must be >= 1")
     if not (math.isfinite(a.max_minutes) and a.max_minutes >= 0):
         return _fail(f"--max-minutes {a.max_minutes} must be >= 0 (0: no limit)")
+    if not 1 <= a.episodes_per_terrain <= 10 ** 6:
+        return _fail(f"--episodes-per-terrain {a.episodes_per_terrain} must be in [1, 1000000]")
     if a.vec_env not in ("batched", "dummy"):
         return _fail(f"--vec-env {a.vec_env!r}; valid: batched, dummy")
     if a.n_envs < 0 or a.n_envs > 4096:
@@ -190,7 +195,8 @@ def train(a: TrainArgs) -> int:
     hp.pop("n_envs", None)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    venv = make_vec_env(a.vec_env, n_envs, a.terrain, "train", a.seed, a.episode_seconds, a.target_speed)
+    venv = make_vec_env(a.vec_env, n_envs, a.terrain, "train", a.seed, a.episode_seconds, a.target_speed,
+                        a.episodes_per_terrain)
     ckpt_dir = out / "checkpoints"
     if ckpt is not None:
         # a checkpoint folder of write_checkpoint (or a legacy SB3 CheckpointCallback .zip with its files)

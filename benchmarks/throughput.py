@@ -17,9 +17,10 @@ What is measured
   the Gymnasium info dicts; the reset split into terrain generation and settling.
 - HalfCheetah-v5: single env and ``make_vec(..., "sync")`` with 8 envs, random actions.
 - SB3: SAC (agents/hyperparams.yml: 256x256, batch 256, 1 gradient step per env step, 1 env) and PPO
-  (16 envs x n_steps 256, 10 epochs, batch 256) learning on the batched ``TrackedVecEnv`` with a timing
-  wrapper: wall time in the env (step + autoresets) against the total, after a warm-up (the first reset's
-  terrain draws, SAC's 200 random steps) that is not counted.
+  (16 envs x n_steps 256, 10 epochs, batch 256) learning on the batched ``TrackedVecEnv`` as train.py
+  builds it (20 s episodes, a terrain draw per 4 episodes) with a timing wrapper: wall time in the env
+  (steps + autoresets with their terrain draws; the windows hold at least one episode end) against the
+  total, after a warm-up (the first reset's terrain draws, SAC's 200 random steps) that is not counted.
 """
 from __future__ import annotations
 
@@ -196,7 +197,8 @@ def case_sb3(algo: str, terrain: str, quick: bool) -> dict:
     n_envs = int(hp.pop("n_envs", 1))
     hp.pop("policy")
     hp.pop("action_noise_sigma", None)
-    timed = Timed(TrackedVecEnv(n_envs, terrain=terrain))
+    # as train.py: 20 s episodes, a terrain draw serves 4 episodes
+    timed = Timed(TrackedVecEnv(n_envs, terrain=terrain, episode_seconds=20.0, episodes_per_terrain=4))
     venv = VecNormalize(VecMonitor(timed))
     venv.seed(0)
     if algo == "SAC":
@@ -205,7 +207,7 @@ def case_sb3(algo: str, terrain: str, quick: bool) -> dict:
         model = SAC("MlpPolicy", venv, seed=0, device="cpu", **hp)
     else:
         rollout = hp["n_steps"] * n_envs
-        warm, steps = rollout, (1 if quick else 3) * rollout
+        warm, steps = rollout, (1 if quick else 4) * rollout      # 4 x 256 > one 1000-step episode: resets inside
         model = PPO("MlpPolicy", venv, seed=0, device="cpu", **hp)
     model.learn(warm)                       # the first reset (terrain draws) and SAC's random warm-up
     timed.t = 0.0

@@ -161,3 +161,17 @@ def test_a_pickled_model_entry_without_safe_replacement_is_refused(tmp_path):
     os.remove(d / "vecnormalize.npz")
     with pytest.raises(ValueError):
         SB3Agent(d)
+
+
+def test_evaluation_curve_and_best_model_are_written_during_training(tmp_path):
+    out = tmp_path / "ev"
+    r = _run("train", "--algo", "SAC", "--n-envs", "1", "--episode-seconds", "1", "--no-progress", "--terrain",
+             "flat_rigid", "--timesteps", "300", "--eval-freq", "150", "--eval-episodes", "1", "--checkpoint-freq",
+             "0", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    lines = [json.loads(x) for x in (out / "eval" / "curve.jsonl").read_text().splitlines()]
+    assert [x["step"] for x in lines] == [150, 300] and all(np.isfinite(x["mean_reward"]) for x in lines)
+    best = json.loads((out / "eval" / "best.json").read_text())
+    assert best["mean_reward"] == max(x["mean_reward"] for x in lines)
+    from stable_baselines3 import SAC
+    SAC.load(str(out / "eval" / "best_model.zip"), device="cpu")
