@@ -25,6 +25,7 @@ import numpy as np
 TRAIN_PRESETS = ("sandy_loam", "mixed_offroad", "driving_area", "rigid_rough", "snow")
 COMPARE_PRESETS = ("driving_area", "sandy_loam", "mixed_offroad")
 PRETRAINED = Path(__file__).resolve().parent / "agents" / "pretrained" / "sac"
+PRETRAINED_PPO = Path(__file__).resolve().parent / "agents" / "pretrained" / "ppo"
 
 
 def h(text: str, **kw):
@@ -62,7 +63,8 @@ class TrainArgs:
 class EvalArgs:
     """Controllers x held-out terrains x episodes -> episodes.csv, summary.json (mean, 95 % CI), table.md."""
     controllers: list = h("controllers: passive, skyhook, skyhook_modal, sb3:FOLDER (a train.py output)",
-                          default_factory=lambda: ["passive", "skyhook", f"sb3:{PRETRAINED}"])
+                          default_factory=lambda: ["passive", "skyhook", f"sb3:{PRETRAINED_PPO}",
+                                                   f"sb3:{PRETRAINED}"])
     terrain: list = h("terrain presets (test seed stream: never the training draws)",
                       default_factory=lambda: list(COMPARE_PRESETS))
     episodes: int = h("episodes per preset and controller (the same terrain draws for every controller)", default=4)

@@ -91,13 +91,14 @@ def test_evaluate_is_deterministic_and_compare_writes_every_file(tmp_path):
     assert r1.returncode == 0 and r2.returncode == 0, r1.stderr[-2000:]
     assert (tmp_path / "e1" / "episodes.csv").read_text() == (tmp_path / "e2" / "episodes.csv").read_text()
     r = _run("compare", "--controllers", "passive", "skyhook", "skyhook_modal", f"sb3:{ROOT / 'agents/pretrained/sac'}",
+             f"sb3:{ROOT / 'agents/pretrained/ppo'}",
              "--terrain", "flat_rigid",
              "sandy_loam", "--episodes", "2", "--episode-seconds", "2", "--out", str(tmp_path / "c"))
     assert r.returncode == 0, r.stderr[-2000:]
     for f in ("summary.json", "report.md", "episodes.csv", "improvement.png", "timeseries.png", "psd.png"):
         assert (tmp_path / "c" / f).stat().st_size > 0, f
     s = json.loads((tmp_path / "c" / "summary.json").read_text())
-    for name in ("passive", "skyhook", "skyhook_modal", "sb3_sac"):
+    for name in ("passive", "skyhook", "skyhook_modal", "sb3_sac", "sb3_ppo"):
         for k in ("a_v", "a_w_vertical", "a_w_pitch", "a_w_roll", "vdv_vertical", "pitch_rms_rad", "roll_rms_rad"):
             for q in ("mean", "ci_low", "ci_high"):
                 assert math.isfinite(s[name][k][q]), (name, k, q)
@@ -139,3 +140,23 @@ def test_ctrl_c_saves_a_clean_model(tmp_path):
     assert "interrupted" in stderr and (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
     from agents.sb3 import SB3Agent
     SB3Agent(out)
+
+
+def test_shipped_ppo_policy_lowers_a_v_against_passive_on_held_out_terrain():
+    """The PPO policy trained on the batched env (README: a_v +17 % [12, 21] over 18 held-out terrains)."""
+    from agents.sb3 import SB3Agent
+    from tracked_env.wrappers import EpisodeMetrics
+    ppo = SB3Agent(ROOT / "agents" / "pretrained" / "ppo")
+    for seed in (0, 1):
+        res = {}
+        for ctl in (PassiveController(), ppo):
+            env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=10.0,
+                                          split="test"))
+            obs, _ = env.reset(seed=seed)
+            done = False
+            while not done:
+                obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
+                done = term or trunc
+            assert not term
+            res[ctl.name] = info["episode_metrics"]
+        assert res["sb3_ppo"]["a_v"] < 0.95 * res["passive"]["a_v"], res
