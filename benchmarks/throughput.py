@@ -81,33 +81,25 @@ def case_vector(n_envs: int, terrain: str, quick: bool) -> dict:
     draws_at_reset = b.draws
     a = np.zeros((n_envs, 8), np.float32)
     envs.step(a)
-    # steady state, with the split of a vector step
+    # steady state, with the split of a vector step: the kernel call and the info dicts are timed by
+    # wrapping them on this instance; the rest of env.step is steering, reward terms and observation
     k = max(10, min(200, 4000 // n_envs)) if not quick else 5
-    t_kernel = t_post = t_info = 0.0
-    t_start = time.perf_counter()
+    spent = {"kernel": 0.0, "infos": 0.0}
+
+    def timed(name, fn):
+        def call(*args, **kwargs):
+            t = time.perf_counter()
+            r = fn(*args, **kwargs)
+            spent[name] += time.perf_counter() - t
+            return r
+        return call
+    b.sim.step = timed("kernel", b.sim.step)
+    envs._infos = timed("infos", envs._infos)
+    t0 = time.perf_counter()
     for _ in range(k):
-        s0 = time.perf_counter()
-        b.cmd[:, 0:8] = 0.0
-        b._steer()
-        s1 = time.perf_counter()
-        b.sim.step(None, b.cfg.n_sub)
-        s2 = time.perf_counter()
-        from tracked_env.batch import reward_terms
-        reward_terms(b.sim.out, a.astype(np.float64), b._w, b.cfg.tilt_limit, b.cfg.max_steps, b.steps, b._terms,
-                     b._reward, b._term, b._trunc, b._flags)
-        b.acc.add(b.sim.out[:, 0:6] * 0, b.sim.out[:, 0:6] * 0, b.sim.out[:, 0], b.sim.out[:, 0],
-                  b.sim.out[:, 0] * 0)
-        b.observe(envs.rngs)
-        s3 = time.perf_counter()
-        envs._infos(np.zeros(n_envs, bool), {kk: v for kk, v in zip(["seat_vertical"], [b._reward])},
-                    {"diverged": b._flags[0]})
-        s4 = time.perf_counter()
-        t_post += (s1 - s0) + (s3 - s2)
-        t_kernel += s2 - s1
-        t_info += s4 - s3
-    split_total = time.perf_counter() - t_start
-    envs.reset(seed=1)                       # the split loop above bypassed the step counter bookkeeping
-    envs.step(a)
+        envs.step(a)
+    split_total = time.perf_counter() - t0
+    del b.sim.step, envs._infos                 # back to the class methods
     t0 = time.perf_counter()
     for _ in range(k):
         envs.step(a)
@@ -115,8 +107,8 @@ def case_vector(n_envs: int, terrain: str, quick: bool) -> dict:
     rss1 = rss_mb()
     res = {"case": "vector", "n_envs": n_envs, "terrain": terrain, "threads": threads(),
            "steps_per_s": n_envs * k / steady, "reset_all_s": t_reset, "terrain_draws_at_reset": draws_at_reset,
-           "split_kernel": t_kernel / split_total, "split_steer_reward_obs": t_post / split_total,
-           "split_infos": t_info / split_total,
+           "split_kernel": spent["kernel"] / split_total, "split_infos": spent["infos"] / split_total,
+           "split_steer_reward_obs": 1.0 - (spent["kernel"] + spent["infos"]) / split_total,
            "rss_per_vehicle_mb": (rss1 - rss0) / n_envs, "rss_total_mb": rss1,
            "bank_mb": b.sim.bank.nbytes / 2 ** 20, "pool_capacity_tiles": int(b.sim.trut.shape[1]),
            "pools_mb": (b.sim.trut.nbytes + b.sim.tpmax.nbytes + b.sim.tmap.nbytes) / 2 ** 20}

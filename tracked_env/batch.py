@@ -457,6 +457,26 @@ class VehicleBatch:
             return k
         return int(np.argmin(self.uses))              # all slots busy and used up: the least used one
 
+    def _choose_slot(self, rng: np.random.Generator, options: dict, keep: bool):
+        """The slot a resetting vehicle goes to, and the multi-pass state it starts from (None: the slot
+        terrain's base state)."""
+        from terrains import make
+        if "terrain" in options:
+            t = options["terrain"]
+            k = self._slot_for(t)
+            self.uses[k] = self.per_terrain           # a terrain given by the user is not scheduled for others
+            return k, (t.state if keep else None)
+        if "preset" in options:
+            k = self._slot_for(make(options["preset"], np.random.default_rng(rng.integers(2 ** 62))))
+            self.uses[k] = self.per_terrain
+            return k, None
+        t = self.cfg.fixed_terrain
+        if t is not None:
+            if self.sim is None or self.sim.bank.terrains[0] is not t:
+                self._load(0, t)
+            return 0, (t.state if keep else None)
+        return self._pick_slot(rng), None
+
     # reset --------------------------------------------------------------------------------------------
     def check_options(self, options: dict | None) -> dict:
         if options is not None and not isinstance(options, dict):
@@ -483,7 +503,7 @@ class VehicleBatch:
     def reset(self, envs, rngs: list, options: dict | None = None) -> None:
         """Reset the vehicles ``envs`` (indices), each with its generator ``rngs[i]``; ``options`` as for
         ``TrackedVehicleEnv.reset`` (already checked by ``check_options``)."""
-        from terrains import make, start_pose
+        from terrains import start_pose
         options = options or {}
         keep = bool(options.get("keep_ruts", False))
         envs = [int(e) for e in envs]
@@ -496,49 +516,25 @@ class VehicleBatch:
                     self.occupancy[self.slot_of[e]] -= 1
                 self.slot_of[e] = -1
         for e, rng in zip(envs, rngs):
-            old = int(self.slot_of[e])
-            if stay and old >= 0:
-                k, state = old, None                   # same terrain, this vehicle's ruts as it left them
-            else:
-                if "terrain" in options:
-                    t = options["terrain"]
-                    k = self._slot_for(t)
-                    self.uses[k] = self.per_terrain       # a terrain given by the user is not scheduled for others
-                    state = t.state if keep else t.base_state
-                elif "preset" in options:
-                    k = self._slot_for(make(options["preset"], np.random.default_rng(rng.integers(2 ** 62))))
-                    self.uses[k] = self.per_terrain
-                    state = None
-                elif self.cfg.fixed_terrain is not None:
-                    t = self.cfg.fixed_terrain
-                    if self.sim is None or self.sim.bank.terrains[0] is not t:
-                        self._load(0, t)
-                    k = 0
-                    state = t.state if keep else t.base_state
-                else:
-                    k = self._pick_slot(rng)
-                    state = None
-                    if self.sim.bank.terrains[k] is None:     # pragma: no cover - _pick_slot always fills
-                        raise RuntimeError("terrain slot left empty")
+            if not (stay and self.slot_of[e] >= 0):       # else: same terrain, the ruts as this vehicle left them
+                k, state = self._choose_slot(rng, options, keep)
                 self.occupancy[k] += 1
                 self.uses[k] += 1
-                if state is None:
-                    self.sim.assign(e, k)
-                else:                                  # a copy: the state may be a view of this very vehicle's
-                    self.sim.assign(e, k, state.copy())
-            t = self.sim.bank.terrains[k]
+                # a copy: the state may be a view of this very vehicle's arrays
+                self.sim.assign(e, k, None if state is None else state.copy())
+                self.slot_of[e] = k
+            t = self.sim.bank.terrains[self.slot_of[e]]
             if self.n == 1:
                 self.sim.bind_terrain_state(t)            # a single env's ruts are its terrain's ruts
             x, y, yaw = start_pose(t)
             self.sim.place(e, x=x, y=y, yaw=yaw, speed=self.cfg.target_speed)
-            self.slot_of[e] = k
-            self.cmd[e] = 0.0
-            self.cmd[e, L.C_SPEED] = self.cfg.target_speed
-            self.last_action[e] = 0.0
-            self.steps[e] = 0
-            self.path_index[e] = 0
-        self.acc.clear(envs)
         idx = np.array(envs, dtype=np.int64)
+        self.cmd[idx] = 0.0
+        self.cmd[idx, L.C_SPEED] = self.cfg.target_speed
+        self.last_action[idx] = 0.0
+        self.steps[idx] = 0
+        self.path_index[idx] = 0
+        self.acc.clear(idx)
         self._steer(idx)
         n_settle = int(round(SETTLE_S / self.cfg.sim_dt))
         if len(envs) == self.n:

@@ -52,13 +52,10 @@ class TrackedVecEnv(_Batched, VecEnv):
                           "off_map": bool(flags["off_map"][e]),
                           "TimeLimit.truncated": bool(trunc[e] and not term[e])})
         if done.any():
-            idx = np.flatnonzero(done)
-            for e in idx:
+            for e in np.flatnonzero(done):
                 infos[e]["terminal_observation"] = obs[e].copy()
                 infos[e]["episode_metrics"] = self.batch.acc.metrics(int(e))
-            self.batch.reset(idx, [self.rngs[e] for e in idx], None)
-            fresh = self.batch.observe([self.rngs[e] if done[e] else None for e in range(self.n)])
-            obs[idx] = fresh[idx]
+            self._reset_finished(obs, done)
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:

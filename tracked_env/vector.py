@@ -75,6 +75,13 @@ class _Batched:
                 self.rngs[e], self.seeds[e] = seeding.np_random(int(seeds[e]))
         self.batch.reset(idx, [self.rngs[e] for e in idx], options)
 
+    def _reset_finished(self, obs: np.ndarray, done: np.ndarray) -> None:
+        """Same-step autoreset: reset the sub-envs in ``done`` and put their first observations into ``obs``."""
+        idx = np.flatnonzero(done)
+        self.batch.reset(idx, [self.rngs[e] for e in idx], None)
+        fresh = self.batch.observe([self.rngs[e] if done[e] else None for e in range(self.n)])
+        obs[idx] = fresh[idx]
+
     def _step_arrays(self, actions, autoreset: np.ndarray | None):
         """Step every vehicle; the sub-envs flagged in ``autoreset`` are reset instead (NEXT_STEP)."""
         if self.batch.sim is None or self.rngs is None:
@@ -155,9 +162,7 @@ class TrackedVectorEnv(_Batched, gym.vector.VectorEnv):
                 final_obs[e] = obs[e].copy()
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = dict(info), done.copy()
-            self.batch.reset(idx, [self.rngs[e] for e in idx], None)
-            fresh = self.batch.observe([self.rngs[e] if done[e] else None for e in range(self.n)])
-            obs[idx] = fresh[idx]
+            self._reset_finished(obs, done)
         self._autoreset = done if nxt else np.zeros(self.n, bool)
         return obs, reward, term, trunc, info
 

@@ -51,21 +51,23 @@ def test_skyhook_force_opposes_hull_motion():
     assert np.all(a[:4] < 0) and np.all(a[4:] > 0)
 
 
-def test_tuned_skyhook_lowers_pitch_and_keeps_a_v_against_passive_on_held_out_terrain():
-    # the weighted pitch acceleration drops by ~14 % (README); a_v changes by +0.4 % [-1.5, +2.4] on average,
-    # so per terrain it is only asserted not to get worse by more than 3 %
+def _held_out_episode(ctl, seed: int):
+    """One 10 s episode on a held-out sandy-loam terrain: (episode metrics, terminated)."""
     from tracked_env.wrappers import EpisodeMetrics
+    env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=10.0, split="test"))
+    obs, _ = env.reset(seed=seed)
+    done = False
+    while not done:
+        obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
+        done = term or trunc
+    return info["episode_metrics"], term
+
+
+def test_tuned_skyhook_lowers_pitch_and_keeps_a_v_against_passive_on_held_out_terrain():
+    # the weighted pitch acceleration drops by ~14 % (README); a_v changes by -0.4 % [-2.2, +1.3] on average,
+    # so per terrain it is only asserted not to get worse by more than 3 %
     for seed in (0, 1):
-        res = {}
-        for ctl in (PassiveController(), SkyhookController()):
-            env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=10.0,
-                                          split="test"))
-            obs, _ = env.reset(seed=seed)
-            done = False
-            while not done:
-                obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
-                done = term or trunc
-            res[ctl.name] = info["episode_metrics"]
+        res = {ctl.name: _held_out_episode(ctl, seed)[0] for ctl in (PassiveController(), SkyhookController())}
         assert res["skyhook"]["a_v"] < 1.03 * res["passive"]["a_v"]
         assert res["skyhook"]["a_w_pitch"] < 0.95 * res["passive"]["a_w_pitch"]
 
@@ -145,18 +147,10 @@ def test_ctrl_c_saves_a_clean_model(tmp_path):
 def test_shipped_ppo_policy_lowers_a_v_against_passive_on_held_out_terrain():
     """The PPO policy trained on the batched env (README: a_v +17 % [12, 21] over 18 held-out terrains)."""
     from agents.sb3 import SB3Agent
-    from tracked_env.wrappers import EpisodeMetrics
     ppo = SB3Agent(ROOT / "agents" / "pretrained" / "ppo")
     for seed in (0, 1):
         res = {}
         for ctl in (PassiveController(), ppo):
-            env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain="sandy_loam", episode_seconds=10.0,
-                                          split="test"))
-            obs, _ = env.reset(seed=seed)
-            done = False
-            while not done:
-                obs, r, term, trunc, info = env.step(ctl.predict(obs)[0])
-                done = term or trunc
-            assert not term
-            res[ctl.name] = info["episode_metrics"]
+            res[ctl.name], terminated = _held_out_episode(ctl, seed)
+            assert not terminated
         assert res["sb3_ppo"]["a_v"] < 0.95 * res["passive"]["a_v"], res

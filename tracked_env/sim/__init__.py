@@ -149,14 +149,19 @@ class Simulator:
         self.out = np.zeros((n_envs, N_OUT))
         self.slot = np.zeros(n_envs, dtype=np.int64)
         if isinstance(terrain, TerrainBank):
-            self.bank, self.terrain, self._bound = terrain, terrain.terrains[0], None
+            self.bank, self._bound = terrain, None
             self._alloc_pools(64)
         else:
-            self.bank, self.terrain, self._bound = TerrainBank.of(terrain), terrain, terrain
+            self.bank, self._bound = TerrainBank.of(terrain), terrain
             self._alloc_pools(max(64, terrain.state.capacity))
             for e in range(self.n_envs):
                 self.state_of(e).assign(terrain.state)
             self._bind_terrain_state()
+
+    @property
+    def terrain(self):
+        """Vehicle 0's terrain."""
+        return self.bank.terrains[self.slot[0]]
 
     # multi-pass state ----------------------------------------------------------------------------------
     def _alloc_pools(self, capacity: int) -> None:
@@ -208,8 +213,6 @@ class Simulator:
             tmap[:, :self.tmap.shape[1], :self.tmap.shape[2]] = self.tmap
             self.tmap = tmap
         self.bank.load(k, terrain)
-        if k == 0:
-            self.terrain = terrain
 
     def assign(self, env: int, k: int, state=None) -> None:
         """Vehicle ``env`` onto slot ``k`` with the multi-pass state ``state`` (default: the slot terrain's
