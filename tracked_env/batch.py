@@ -26,7 +26,7 @@ from tracked_env.params import VehicleParams
 from tracked_env.sim import Simulator, TerrainBank
 from tracked_env.sim import layout as L
 from tracked_env.sim.driver import pursuit_batch
-from tracked_env.sim.jit import njit
+from tracked_env.jit import njit
 from tracked_env.sim.soil import bilinear, grid_cell
 from tracked_env.sim.state import tile_bilinear
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tracked_env.sim.jit import njit
+from tracked_env.jit import njit
 
 INF = math.inf
 

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from tracked_env.sim import layout as L
-from tracked_env.sim.jit import njit
+from tracked_env.jit import njit
 
 
 @njit

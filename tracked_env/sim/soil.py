@@ -5,7 +5,7 @@ import numpy as np
 
 from tracked_env.params import (SOIL_C, SOIL_DAMP, SOIL_K, SOIL_KC, SOIL_KPHI, SOIL_KU, SOIL_N,
                                 SOIL_RIGID, SOIL_TANPHI)
-from tracked_env.sim.jit import njit, njit_inline
+from tracked_env.jit import njit, njit_inline
 
 
 @njit_inline

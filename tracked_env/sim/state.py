@@ -9,7 +9,7 @@ deformed nodes, a 200 m run costs a few hundred tiles instead of the whole map.
 """
 import numpy as np
 
-from tracked_env.sim.jit import njit_inline
+from tracked_env.jit import njit_inline
 
 TILE = 32
 SHIFT = 5

@@ -23,7 +23,7 @@ import numpy as np
 
 from tracked_env.params import P_OFF
 from tracked_env.sim import layout as L
-from tracked_env.sim.jit import njit, njit_inline, njit_parallel
+from tracked_env.jit import njit, njit_inline, njit_parallel
 from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_node,
                                   soil_pressure, soil_row)
 from tracked_env.sim.state import tile_bilinear, tile_write_max

@@ -16,7 +16,7 @@ track the quasi-static shape.
 """
 import numpy as np
 
-from tracked_env.sim.jit import njit
+from tracked_env.jit import njit
 from tracked_env.sim.soil import soil_pressure
 
 

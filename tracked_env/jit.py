@@ -18,8 +18,10 @@ from numba.core import caching
 
 CACHE = os.environ.get("TRACKED_ENV_NO_CACHE", "0") != "1"
 
-_PKG = Path(__file__).resolve().parent.parent          # tracked_env/
-_DEPS = sorted((_PKG / "sim").glob("*.py")) + [_PKG / "params.py"]
+_PKG = Path(__file__).resolve().parent                 # tracked_env/
+# the simulator's modules, the parameter packing and every module of the package that defines kernels
+_DEPS = sorted((_PKG / "sim").glob("*.py")) + [_PKG / "params.py"] + sorted(
+    p for p in _PKG.glob("*.py") if p.name != "params.py" and "njit" in p.read_text())
 DEPS_HASH = hashlib.sha1(b"".join(p.read_bytes() for p in _DEPS)).hexdigest()
 
 
