@@ -7,6 +7,8 @@
     python train.py obstacle --out out/obstacle         the six-obstacle rigid street, pitch plot
 
 Every subcommand's arguments are one typed dataclass below; ``python train.py SUBCOMMAND --help`` lists them.
+The evaluation (episodes, confidence intervals, output files) is ``agents/evaluate.py``; SB3 model loading,
+checkpoints and the training callbacks are ``agents/sb3.py``; the report and figures ``agents/report.py``.
 """
 from __future__ import annotations
 
@@ -115,6 +117,59 @@ def _fail(msg: str) -> int:
     return 2
 
 
+# ---- argument checks: the first invalid argument as a message, None when all are valid -----------------
+def _check_common(a) -> str | None:
+    """The arguments every command with episodes shares: ranges as the env's."""
+    if not (math.isfinite(a.episode_seconds) and 0.1 <= a.episode_seconds <= 3600):
+        return f"--episode-seconds {a.episode_seconds} must be in [0.1, 3600] s"
+    if not (math.isfinite(a.target_speed) and 0 <= a.target_speed <= 20):
+        return f"--target-speed {a.target_speed} must be in [0, 20] m/s"
+    if not 0 <= a.seed < 2 ** 62:
+        return f"--seed {a.seed} must be in [0, 2**62)"
+    return None
+
+
+def _check_eval_args(a: EvalArgs) -> str | None:
+    from terrains import PRESETS
+    for p in a.terrain:
+        if p not in PRESETS:
+            return f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}"
+    if a.episodes < 1:
+        return f"--episodes {a.episodes} must be >= 1"
+    return _check_common(a)
+
+
+def _check_train_args(a: TrainArgs) -> str | None:
+    """The first invalid training argument as a message (``a.algo`` upper-cased in place), else None."""
+    from agents.sb3 import ALGOS
+    a.algo = a.algo.upper()
+    if a.algo not in ALGOS:
+        return f"--algo {a.algo!r} is not supported; valid: {list(ALGOS)}"
+    from terrains import PRESETS
+    for p in a.terrain:
+        if p not in PRESETS:
+            return f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}"
+    if a.timesteps < 1:
+        return f"--timesteps {a.timesteps} must be >= 1"
+    err = _check_common(a)
+    if err:
+        return err
+    for name in ("eval_freq", "checkpoint_freq"):
+        if getattr(a, name) < 0:
+            return f"--{name.replace('_', '-')} {getattr(a, name)} must be >= 0 (0: never)"
+    if a.eval_episodes < 1:
+        return f"--eval-episodes {a.eval_episodes} must be >= 1"
+    if not (math.isfinite(a.max_minutes) and a.max_minutes >= 0):
+        return f"--max-minutes {a.max_minutes} must be >= 0 (0: no limit)"
+    if not 1 <= a.episodes_per_terrain <= 10 ** 6:
+        return f"--episodes-per-terrain {a.episodes_per_terrain} must be in [1, 1000000]"
+    if a.vec_env not in ("batched", "dummy"):
+        return f"--vec-env {a.vec_env!r}; valid: batched, dummy"
+    if a.n_envs < 0 or a.n_envs > 4096:
+        return f"--n-envs {a.n_envs} must be in [0, 4096] (0: the value in agents/hyperparams.yml)"
+    return None
+
+
 # ---- environments -----------------------------------------------------------------------------------------
 def make_vec_env(kind: str, n_envs: int, terrain, split: str, seed: int, episode_seconds: float,
                  target_speed: float, episodes_per_terrain: int | None = None):
@@ -153,44 +208,54 @@ def _hyperparams(algo: str) -> dict:
     return dict(hp[algo])
 
 
+def _new_model(a: TrainArgs, hp: dict, venv, out: Path):
+    """A fresh model of ``a.algo`` with the hyper-parameters ``hp`` on a new VecNormalize of ``venv``."""
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import VecNormalize
+    from agents.sb3 import algo_class
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=hp.get("gamma", 0.99))
+    policy = hp.pop("policy")
+    sigma = hp.pop("action_noise_sigma", None)
+    if sigma is not None:
+        hp["action_noise"] = NormalActionNoise(np.zeros(8), sigma * np.ones(8))
+    tb = str(out / "tb")
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        tb = None
+    model = algo_class(a.algo)(policy, venv, seed=a.seed, verbose=0, device="cpu", tensorboard_log=tb, **hp)
+    return model, venv
+
+
+def _callbacks(a: TrainArgs, n_envs: int, out: Path) -> list:
+    """The wall-clock budget and TensorBoard metrics, checkpoints, held-out evaluation (as ``a`` asks)."""
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+    from agents.sb3 import Checkpoints, EvalCurve, MetricsToTB
+    cbs = [MetricsToTB(time.time() + 60 * a.max_minutes if a.max_minutes > 0 else 0)]
+    if a.checkpoint_freq > 0:
+        cbs.append(Checkpoints(a.checkpoint_freq, out / "checkpoints"))
+    if a.eval_freq > 0:
+        eval_env = VecNormalize(make_vec_env(a.vec_env, 1, a.terrain, "test", 10_000 + a.seed, a.episode_seconds,
+                                             a.target_speed), training=False, norm_reward=False)
+        cbs.append(EvalCallback(eval_env, n_eval_episodes=a.eval_episodes, eval_freq=max(1, a.eval_freq // n_envs),
+                                callback_after_eval=EvalCurve(out / "eval"), deterministic=True, verbose=0))
+    return cbs
+
+
 def train(a: TrainArgs) -> int:
-    from agents.sb3 import ALGOS, algo_class
-    a.algo = a.algo.upper()
-    if a.algo not in ALGOS:
-        return _fail(f"--algo {a.algo!r} is not supported; valid: {list(ALGOS)}")
-    from terrains import PRESETS
-    for p in a.terrain:
-        if p not in PRESETS:
-            return _fail(f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}")
-    if a.timesteps < 1:
-        return _fail(f"--timesteps {a.timesteps} must be >= 1")
-    err = _check_common(a)
+    err = _check_train_args(a)
     if err:
         return _fail(err)
-    for name in ("eval_freq", "checkpoint_freq"):
-        if getattr(a, name) < 0:
-            return _fail(f"--{name.replace('_', '-')} {getattr(a, name)} must be >= 0 (0: never)")
-    if a.eval_episodes < 1:
-        return _fail(f"--eval-episodes {a.eval_episodes} must be >= 1")
-    if not (math.isfinite(a.max_minutes) and a.max_minutes >= 0):
-        return _fail(f"--max-minutes {a.max_minutes} must be >= 0 (0: no limit)")
-    if not 1 <= a.episodes_per_terrain <= 10 ** 6:
-        return _fail(f"--episodes-per-terrain {a.episodes_per_terrain} must be in [1, 1000000]")
-    if a.vec_env not in ("batched", "dummy"):
-        return _fail(f"--vec-env {a.vec_env!r}; valid: batched, dummy")
-    if a.n_envs < 0 or a.n_envs > 4096:
-        return _fail(f"--n-envs {a.n_envs} must be in [0, 4096] (0: the value in agents/hyperparams.yml)")
+    from agents.sb3 import find_checkpoint, load_checkpoint, save_run
     ckpt = None
     if a.resume:
-        from agents.sb3 import find_checkpoint
         try:
             ckpt = find_checkpoint(a.resume)
         except ValueError as e:
             return _fail(str(e))
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
-    from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.callbacks import CallbackList
     torch.set_num_threads(max(1, (os.cpu_count() or 2) // 2))
     hp = _hyperparams(a.algo)
     n_envs = a.n_envs or int(hp.pop("n_envs", 1))
@@ -199,282 +264,44 @@ def train(a: TrainArgs) -> int:
     out.mkdir(parents=True, exist_ok=True)
     venv = make_vec_env(a.vec_env, n_envs, a.terrain, "train", a.seed, a.episode_seconds, a.target_speed,
                         a.episodes_per_terrain)
-    ckpt_dir = out / "checkpoints"
     if ckpt is not None:
-        # a checkpoint folder of write_checkpoint (or a legacy SB3 CheckpointCallback .zip with its files)
-        if ckpt.is_dir():
-            zp, vn_path, rb = ckpt / "model.zip", ckpt / "vecnormalize.pkl", ckpt / "replay_buffer.pkl"
-        else:
-            zp = ckpt
-            vn_path = ckpt.parent / ckpt.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
-            rb = ckpt.parent / ckpt.name.replace("rl_model_", "rl_model_replay_buffer_").replace(".zip", ".pkl")
         try:
-            venv = VecNormalize.load(str(vn_path), venv) if vn_path.exists() else VecNormalize(venv)
-            model = algo_class(a.algo).load(str(zp), env=venv, device="cpu")
-            if hasattr(model, "load_replay_buffer") and rb.exists():
-                model.load_replay_buffer(str(rb))
+            model, venv = load_checkpoint(ckpt, venv, a.algo)
         except Exception as e:
             return _fail(f"--resume {a.resume!r}: the checkpoint could not be loaded ({type(e).__name__}: {e})")
-        reset = False
     else:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, clip_obs=10.0, gamma=hp.get("gamma", 0.99))
-        policy = hp.pop("policy")
-        sigma = hp.pop("action_noise_sigma", None)
-        if sigma is not None:
-            hp["action_noise"] = NormalActionNoise(np.zeros(8), sigma * np.ones(8))
-        tb = str(out / "tb")
-        try:
-            import tensorboard  # noqa: F401
-        except ImportError:
-            tb = None
-        model = algo_class(a.algo)(policy, venv, seed=a.seed, verbose=0, device="cpu", tensorboard_log=tb, **hp)
-        reset = True
-
-    class MetricsToTB(BaseCallback):
-        """ISO 2631 episode metrics into the logger (TensorBoard) and a wall-clock budget."""
-        def __init__(self, t_end):
-            super().__init__()
-            self.t_end = t_end
-
-        def _on_step(self) -> bool:
-            for info in self.locals.get("infos", []):
-                m = info.get("episode_metrics")
-                if m:
-                    for k in ("a_v", "a_w_z", "a_w_pitch", "a_w_roll", "pitch_rms_rad", "roll_rms_rad"):
-                        self.logger.record_mean(f"iso/{k}", m[k])
-            return not (self.t_end and time.time() > self.t_end)
-
-    class Checkpoints(BaseCallback):
-        """agents.sb3.write_checkpoint every ``freq`` env steps, at the end of a rollout (SAC / TD3: every
-        step; PPO: every n_steps), complete or not there at all."""
-        def __init__(self, freq):
-            super().__init__()
-            self.freq, self.next = freq, None
-
-        def _on_step(self) -> bool:
-            return True
-
-        def _on_rollout_end(self) -> None:
-            # at the end of a rollout the replay buffer holds every transition counted in num_timesteps
-            if self.next is None:
-                self.next = (self.num_timesteps // self.freq + 1) * self.freq
-            if self.num_timesteps >= self.next:
-                write_checkpoint(self.model, self.model.get_env(), ckpt_dir)
-                self.next = (self.num_timesteps // self.freq + 1) * self.freq
-
-    class EvalCurve(BaseCallback):
-        """After each evaluation: one line (step, mean held-out reward, episodes) appended to eval/curve.jsonl
-        (a run killed mid-line leaves a partial last line, which readers skip), and the best model saved
-        atomically."""
-        def _on_step(self) -> bool:
-            from tracked_env.io_util import atomic_write_text
-            p = self.parent
-            ev = out / "eval"
-            ev.mkdir(exist_ok=True)
-            rec = {"step": int(self.num_timesteps), "mean_reward": float(p.last_mean_reward),
-                   "episodes": int(p.n_eval_episodes)}
-            line = json.dumps(rec)
-            with open(ev / "curve.jsonl", "a") as f:
-                f.write(line + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-            if p.last_mean_reward >= p.best_mean_reward:
-                tmp = ev / ".tmp-best_model.zip"
-                self.model.save(str(tmp))
-                os.replace(tmp, ev / "best_model.zip")
-                atomic_write_text(str(ev / "best.json"), line + "\n")
-            return True
-
-    from agents.sb3 import write_checkpoint
-    cbs = [MetricsToTB(time.time() + 60 * a.max_minutes if a.max_minutes > 0 else 0)]
-    if a.checkpoint_freq > 0:
-        cbs.append(Checkpoints(a.checkpoint_freq))
-    if a.eval_freq > 0:
-        eval_env = VecNormalize(make_vec_env(a.vec_env, 1, a.terrain, "test", 10_000 + a.seed, a.episode_seconds,
-                                             a.target_speed), training=False, norm_reward=False)
-        cbs.append(EvalCallback(eval_env, n_eval_episodes=a.eval_episodes, eval_freq=max(1, a.eval_freq // n_envs),
-                                callback_after_eval=EvalCurve(), deterministic=True, verbose=0))
+        model, venv = _new_model(a, hp, venv, out)
+    callbacks = CallbackList(_callbacks(a, n_envs, out))
     t0 = time.time()
     try:
-        model.learn(total_timesteps=a.timesteps, callback=CallbackList(cbs), reset_num_timesteps=reset,
+        model.learn(total_timesteps=a.timesteps, callback=callbacks, reset_num_timesteps=ckpt is None,
                     progress_bar=a.progress, tb_log_name=a.algo)
     except KeyboardInterrupt:
         print("interrupted: saving the model as it is", file=sys.stderr)
-    _save(model, venv, out, a)
+    save_run(model, venv, out, a.algo, dataclasses.asdict(a))
     print(f"trained {a.algo} for {model.num_timesteps} steps in {time.time() - t0:.0f} s; saved {out / 'model.zip'}")
     return 0
 
 
-def _save(model, venv, out: Path, a: TrainArgs) -> None:
-    """model.zip, vecnormalize.pkl / .npz, algo.txt and train_config.json, each written atomically."""
-    from tracked_env.io_util import atomic_write_text
-    tmp = out / ".tmp-model.zip"
-    model.save(str(tmp))
-    os.replace(tmp, out / "model.zip")
-    tmpv = out / ".tmp-vecnormalize.pkl"
-    venv.save(str(tmpv))
-    os.replace(tmpv, out / "vecnormalize.pkl")
-    from agents.sb3 import save_normalizer
-    save_normalizer(venv, out / "vecnormalize.npz")
-    atomic_write_text(str(out / "algo.txt"), a.algo + "\n")
-    atomic_write_text(str(out / "train_config.json"), json.dumps(dataclasses.asdict(a), indent=1))
-
-
 # ---- evaluation -------------------------------------------------------------------------------------------
-def load_controller(spec: str):
-    from agents.passive import PassiveController
-    from agents.skyhook import ModalSkyhookController, SkyhookController
-    if spec == "passive":
-        return PassiveController()
-    if spec == "skyhook":
-        return SkyhookController()
-    if spec == "skyhook_modal":
-        return ModalSkyhookController()
-    if spec.startswith("sb3:"):
-        from agents.sb3 import SB3Agent
-        return SB3Agent(spec[4:])
-    raise ValueError(f"controller {spec!r} is not known; valid: passive, skyhook, skyhook_modal, sb3:FOLDER")
-
-
-METRIC_KEYS = {"a_v": "a_v", "a_w_vertical": "a_w_z", "a_w_pitch": "a_w_pitch", "a_w_roll": "a_w_roll",
-               "vdv_vertical": "vdv_z", "pitch_rms_rad": "pitch_rms_rad", "roll_rms_rad": "roll_rms_rad"}
-
-
-def run_episodes(controllers: dict, presets, episodes: int, seed: int, episode_seconds: float,
-                 target_speed: float, record: bool = False):
-    """Every controller on the same held-out terrain draws; rows of per-episode metrics (and traces)."""
-    import gymnasium as gym
-    import tracked_env  # noqa: F401
-    from tracked_env.wrappers import EpisodeMetrics
-    rows, traces = [], {}
-    for preset in presets:
-        for ep in range(episodes):
-            for name, ctl in controllers.items():
-                env = EpisodeMetrics(gym.make("TrackedVehicle-v0", terrain=preset, split="test",
-                                              terrain_seed=seed, episode_seconds=episode_seconds,
-                                              target_speed=target_speed))
-                obs, _ = env.reset(seed=seed + ep)
-                state, start = None, np.ones((1,), bool)
-                tr = {"t": [], "pitch": [], "roll": [], "az": []}
-                done = False
-                info = {}
-                while not done:
-                    act, state = ctl.predict(obs, state=state, episode_start=start, deterministic=True)
-                    start = np.zeros((1,), bool)
-                    obs, r, term, trunc, info = env.step(act)
-                    done = term or trunc
-                    if record:
-                        tr["t"].append(len(tr["t"]) * info["dt"])
-                        tr["pitch"].append(info["pitch"])
-                        tr["roll"].append(info["roll"])
-                        tr["az"].append(float(obs[7]) * 5.0)
-                m = info["episode_metrics"]
-                row = {"controller": name, "preset": preset, "episode": ep, "terminated": bool(term)}
-                row.update({k: float(m[v]) for k, v in METRIC_KEYS.items()})
-                rows.append(row)
-                if record and ep == 0:
-                    traces[(name, preset)] = tr
-                env.close()
-    return rows, traces
-
-
-def ci95(x: np.ndarray) -> tuple[float, float, float]:
-    from scipy.stats import t
-    x = np.asarray(x, float)
-    m = float(x.mean())
-    if x.size < 2:
-        return m, m, m
-    half = float(t.ppf(0.975, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
-    return m, m - half, m + half
-
-
-def summarize(rows: list, names: list) -> dict:
-    out = {}
-    for name in names:
-        rs = [r for r in rows if r["controller"] == name]
-        out[name] = {}
-        for k in METRIC_KEYS:
-            m, lo, hi = ci95([r[k] for r in rs])
-            out[name][k] = {"mean": m, "ci_low": lo, "ci_high": hi, "n": len(rs)}
-    # improvement over passive, paired by episode: 100 (1 - active / passive)
-    if "passive" in names:
-        base = {(r["preset"], r["episode"]): r for r in rows if r["controller"] == "passive"}
-        for name in names:
-            if name == "passive":
-                continue
-            imp = {}
-            for k in METRIC_KEYS:
-                d = [100.0 * (1.0 - r[k] / base[(r["preset"], r["episode"])][k])
-                     for r in rows if r["controller"] == name and base[(r["preset"], r["episode"])][k] > 0]
-                m, lo, hi = ci95(d) if d else (math.nan,) * 3
-                imp[k] = {"mean": m, "ci_low": lo, "ci_high": hi}
-            out[name]["improvement_vs_passive_percent"] = imp
-    return out
-
-
-def _write_outputs(out: Path, rows: list, summary: dict) -> None:
-    import csv
-    import io
-    from tracked_env.io_util import atomic_write_text
-    out.mkdir(parents=True, exist_ok=True)
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(str(out / "episodes.csv"), buf.getvalue())
-    atomic_write_text(str(out / "summary.json"), json.dumps(summary, indent=1))
-    lines = ["| controller | " + " | ".join(METRIC_KEYS) + " |", "|---|" + "---:|" * len(METRIC_KEYS)]
-    for name, s in summary.items():
-        cells = [f"{s[k]['mean']:.3g} [{s[k]['ci_low']:.3g}, {s[k]['ci_high']:.3g}]" for k in METRIC_KEYS]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    atomic_write_text(str(out / "table.md"), "\n".join(lines) + "\n")
-
-
-def _check_common(a) -> str | None:
-    """The arguments every command with episodes shares: ranges as the env's."""
-    if not (math.isfinite(a.episode_seconds) and 0.1 <= a.episode_seconds <= 3600):
-        return f"--episode-seconds {a.episode_seconds} must be in [0.1, 3600] s"
-    if not (math.isfinite(a.target_speed) and 0 <= a.target_speed <= 20):
-        return f"--target-speed {a.target_speed} must be in [0, 20] m/s"
-    if not 0 <= a.seed < 2 ** 62:
-        return f"--seed {a.seed} must be in [0, 2**62)"
-    return None
-
-
-def _check_eval_args(a: EvalArgs) -> str | None:
-    from terrains import PRESETS
-    for p in a.terrain:
-        if p not in PRESETS:
-            return f"--terrain {p!r} is not a preset; valid: {sorted(PRESETS)}"
-    if a.episodes < 1:
-        return f"--episodes {a.episodes} must be >= 1"
-    return _check_common(a)
-
-
-def _load_controllers(specs) -> dict:
-    controllers = {}
-    for spec in specs:
-        c = load_controller(spec)
-        controllers[c.name] = c
-    return controllers
-
-
 def evaluate(a: EvalArgs) -> int:
+    from agents.evaluate import load_controllers, run_episodes, summarize, write_outputs
     err = _check_eval_args(a)
     if err:
         return _fail(err)
     try:
-        controllers = _load_controllers(a.controllers)
+        controllers = load_controllers(a.controllers)
     except ValueError as e:
         return _fail(str(e))
     rows, _ = run_episodes(controllers, a.terrain, a.episodes, a.seed, a.episode_seconds, a.target_speed)
     summary = summarize(rows, list(controllers))
-    _write_outputs(Path(a.out), rows, summary)
+    write_outputs(Path(a.out), rows, summary)
     print(Path(a.out, "table.md").read_text())
     return 0
 
 
 def compare(a: CompareArgs) -> int:
+    from agents.evaluate import load_controllers, run_episodes, summarize, write_outputs
     err = _check_eval_args(a)
     if err:
         return _fail(err)
@@ -487,7 +314,7 @@ def compare(a: CompareArgs) -> int:
             return rc
         specs = [s if not s.startswith("sb3:") else f"sb3:{folder}" for s in specs]
     try:
-        controllers = _load_controllers(specs)
+        controllers = load_controllers(specs)
     except ValueError as e:
         return _fail(str(e))
     t0 = time.time()
@@ -495,22 +322,52 @@ def compare(a: CompareArgs) -> int:
                                 record=True)
     summary = summarize(rows, list(controllers))
     out = Path(a.out)
-    _write_outputs(out, rows, summary)
+    write_outputs(out, rows, summary)
     from agents.report import write_report
     write_report(out, summary, traces, a, time.time() - t0)
     print((out / "report.md").read_text())
     return 0
 
 
+def validate(a: ValidateArgs) -> int:
+    from tracked_env.validate import main as vmain
+    return vmain(["--json", a.json] if a.json else [])
+
+
+def obstacle(a: ObstacleArgs) -> int:
+    from tracked_env import scenarios
+    from tracked_env.io_util import atomic_write_text
+    from tracked_env.plots import pitch_plot
+    try:
+        r = scenarios.obstacle_course(speed_mps=a.speed)
+    except ValueError as e:
+        return _fail(str(e))
+    out = Path(a.out)
+    png = pitch_plot(r, out / "pitch.png")
+    atomic_write_text(str(out / "obstacle_course.json"), json.dumps(r))
+    p = np.degrees(r["pitch_rad"])
+    print(f"obstacle course at {a.speed} m/s: pitch {p.min():+.1f} .. {p.max():+.1f} deg, "
+          f"diverged={r['diverged']}; wrote {png} and {out / 'obstacle_course.json'}")
+    return 0
+
+
+COMMANDS = {"train": (TrainArgs, train, "train an SB3 policy"),
+            "evaluate": (EvalArgs, evaluate, "controllers x held-out terrains -> CSV, JSON, Markdown"),
+            "compare": (CompareArgs, compare, "the passive-vs-active comparison with report and figures"),
+            "validate": (ValidateArgs, validate, "the simulator against Bekker / Wong"),
+            "obstacle": (ObstacleArgs, obstacle, "the six-obstacle rigid street")}
+
+
+def _dispatch(ns) -> int:
+    cls, run, _ = COMMANDS[ns.cmd]
+    return run(cls(**{k: v for k, v in vars(ns).items() if k != "cmd"}))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python train.py", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    for name, cls, text in (("train", TrainArgs, "train an SB3 policy"),
-                            ("evaluate", EvalArgs, "controllers x held-out terrains -> CSV, JSON, Markdown"),
-                            ("compare", CompareArgs, "the passive-vs-active comparison with report and figures"),
-                            ("validate", ValidateArgs, "the simulator against Bekker / Wong"),
-                            ("obstacle", ObstacleArgs, "the six-obstacle rigid street")):
+    for name, (cls, _, text) in COMMANDS.items():
         _add(sub.add_parser(name, help=text, description=(cls.__doc__ or text)), cls)
     ns = ap.parse_args(argv)
     if getattr(ns, "out", None):
@@ -522,33 +379,6 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(ns)
     except ValueError as e:           # invalid input found below the CLI checks: the message, not a traceback
         return _fail(str(e))
-
-
-def _dispatch(ns) -> int:
-    kw = {k: v for k, v in vars(ns).items() if k != "cmd"}
-    if ns.cmd == "train":
-        return train(TrainArgs(**kw))
-    if ns.cmd == "evaluate":
-        return evaluate(EvalArgs(**kw))
-    if ns.cmd == "compare":
-        return compare(CompareArgs(**kw))
-    if ns.cmd == "validate":
-        from tracked_env.validate import main as vmain
-        return vmain(["--json", ns.json] if ns.json else [])
-    from tracked_env import scenarios
-    from tracked_env.io_util import atomic_write_text
-    from tracked_env.plots import pitch_plot
-    try:
-        r = scenarios.obstacle_course(speed_mps=ns.speed)
-    except ValueError as e:
-        return _fail(str(e))
-    out = Path(ns.out)
-    png = pitch_plot(r, out / "pitch.png")
-    atomic_write_text(str(out / "obstacle_course.json"), json.dumps(r))
-    p = np.degrees(r["pitch_rad"])
-    print(f"obstacle course at {ns.speed} m/s: pitch {p.min():+.1f} .. {p.max():+.1f} deg, "
-          f"diverged={r['diverged']}; wrote {png} and {out / 'obstacle_course.json'}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -9,8 +9,11 @@ knows from plain values (a Box from its shape and bounds, the algorithm's own Ml
 schedules) and passes them to SB3 as ``custom_objects``, which SB3 then does not deserialize; an entry it
 does not know is refused.  The observation normaliser is written as ``vecnormalize.npz`` (plain arrays,
 ``allow_pickle=False``).  Where pickle is still used: SB3's ``VecNormalize.save/load`` (``vecnormalize.pkl``)
-and ``save_replay_buffer`` (``replay_buffer.pkl``), which ``train.py --resume`` reads: resume only from
-checkpoints you wrote yourself; ``SB3Agent(folder, trust=True)`` uses SB3's plain loading.
+and ``save_replay_buffer`` (``replay_buffer.pkl``), which ``train.py --resume`` reads (``load_checkpoint``):
+resume only from checkpoints you wrote yourself; ``SB3Agent(folder, trust=True)`` uses SB3's plain loading.
+
+Training: ``save_run`` writes a finished run, ``write_checkpoint`` / ``find_checkpoint`` / ``load_checkpoint``
+the checkpoints, and ``MetricsToTB``, ``Checkpoints``, ``EvalCurve`` are the callbacks ``train.py`` uses.
 """
 from __future__ import annotations
 
@@ -18,10 +21,12 @@ import json
 import os
 import pickle
 import shutil
+import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.base import as_batch
 
@@ -259,3 +264,110 @@ def find_checkpoint(path: "str | Path") -> Path:
     if (p / "model.zip").is_file():
         return p
     raise ValueError(f"--resume {str(path)!r}: no complete checkpoint there (no {MANIFEST}, no model.zip)")
+
+
+def checkpoint_files(ckpt: Path) -> tuple[Path, Path, Path]:
+    """(model.zip, vecnormalize.pkl, replay_buffer.pkl) of a ``write_checkpoint`` folder, or of a legacy SB3
+    ``CheckpointCallback`` .zip with its files beside it."""
+    if ckpt.is_dir():
+        return ckpt / "model.zip", ckpt / "vecnormalize.pkl", ckpt / "replay_buffer.pkl"
+    vn = ckpt.parent / ckpt.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+    rb = ckpt.parent / ckpt.name.replace("rl_model_", "rl_model_replay_buffer_").replace(".zip", ".pkl")
+    return ckpt, vn, rb
+
+
+def load_checkpoint(ckpt: "str | Path", venv, algo: str):
+    """(model, normalised venv) to resume training from ``ckpt`` (see ``find_checkpoint``): SB3's pickled
+    loading, so only for checkpoints you wrote yourself.  Any error of the files propagates."""
+    from stable_baselines3.common.vec_env import VecNormalize
+    zp, vn_path, rb = checkpoint_files(Path(ckpt))
+    venv = VecNormalize.load(str(vn_path), venv) if vn_path.exists() else VecNormalize(venv)
+    model = algo_class(algo).load(str(zp), env=venv, device="cpu")
+    if hasattr(model, "load_replay_buffer") and rb.exists():
+        model.load_replay_buffer(str(rb))
+    return model, venv
+
+
+def save_run(model, venv, out: "str | Path", algo: str, config: dict) -> None:
+    """model.zip, vecnormalize.pkl / .npz, algo.txt and train_config.json in ``out``, each written atomically."""
+    from tracked_env.io_util import atomic_write_text
+    out = Path(out)
+    tmp = out / ".tmp-model.zip"
+    model.save(str(tmp))
+    os.replace(tmp, out / "model.zip")
+    tmpv = out / ".tmp-vecnormalize.pkl"
+    venv.save(str(tmpv))
+    os.replace(tmpv, out / "vecnormalize.pkl")
+    save_normalizer(venv, out / "vecnormalize.npz")
+    atomic_write_text(str(out / "algo.txt"), algo + "\n")
+    atomic_write_text(str(out / "train_config.json"), json.dumps(config, indent=1))
+
+
+# ---- training callbacks -----------------------------------------------------------------------------------
+ISO_KEYS = ("a_v", "a_w_z", "a_w_pitch", "a_w_roll", "pitch_rms_rad", "roll_rms_rad")
+
+
+class MetricsToTB(BaseCallback):
+    """ISO 2631 episode metrics into the logger (TensorBoard) and a wall-clock budget: training stops after
+    ``t_end`` (``time.time()`` seconds; 0: no limit)."""
+
+    def __init__(self, t_end: float):
+        super().__init__()
+        self.t_end = t_end
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", []):
+            m = info.get("episode_metrics")
+            if m:
+                for k in ISO_KEYS:
+                    self.logger.record_mean(f"iso/{k}", m[k])
+        return not (self.t_end and time.time() > self.t_end)
+
+
+class Checkpoints(BaseCallback):
+    """``write_checkpoint`` into ``folder`` every ``freq`` env steps, at the end of a rollout (SAC / TD3: every
+    step; PPO: every n_steps), complete or not there at all."""
+
+    def __init__(self, freq: int, folder: "str | Path"):
+        super().__init__()
+        self.freq, self.folder, self.next = freq, Path(folder), None
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        # at the end of a rollout the replay buffer holds every transition counted in num_timesteps
+        if self.next is None:
+            self.next = (self.num_timesteps // self.freq + 1) * self.freq
+        if self.num_timesteps >= self.next:
+            write_checkpoint(self.model, self.model.get_env(), self.folder)
+            self.next = (self.num_timesteps // self.freq + 1) * self.freq
+
+
+class EvalCurve(BaseCallback):
+    """``callback_after_eval`` of SB3's ``EvalCallback``: after each evaluation one line (step, mean held-out
+    reward, episodes) appended to ``folder/curve.jsonl`` (a run killed mid-line leaves a partial last line,
+    which readers skip), and the best model saved atomically as ``folder/best_model.zip`` + ``best.json``."""
+
+    def __init__(self, folder: "str | Path"):
+        super().__init__()
+        self.folder = Path(folder)
+
+    def _on_step(self) -> bool:
+        from tracked_env.io_util import atomic_write_text
+        p = self.parent
+        ev = self.folder
+        ev.mkdir(exist_ok=True)
+        rec = {"step": int(self.num_timesteps), "mean_reward": float(p.last_mean_reward),
+               "episodes": int(p.n_eval_episodes)}
+        line = json.dumps(rec)
+        with open(ev / "curve.jsonl", "a") as f:
+            f.write(line + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        if p.last_mean_reward >= p.best_mean_reward:
+            tmp = ev / ".tmp-best_model.zip"
+            self.model.save(str(tmp))
+            os.replace(tmp, ev / "best_model.zip")
+            atomic_write_text(str(ev / "best.json"), line + "\n")
+        return True

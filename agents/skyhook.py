@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.base import as_batch
+from tracked_env.observation import OBS, OBS_SCALE
 from tracked_env.params import VehicleParams
 
 GAINS_FILE = Path(__file__).with_name("skyhook_gains.json")
@@ -28,10 +29,13 @@ def station_positions(vp: VehicleParams) -> np.ndarray:
     return np.concatenate([np.stack([xs, np.full(4, g)], 1), np.stack([xs, np.full(4, -g)], 1)])
 
 
+def _field(o: np.ndarray, name: str) -> np.ndarray:
+    """(n, 1) one scalar observation field in its unit (the observation's scaling undone)."""
+    return o[:, OBS[name]] * OBS_SCALE[name]
+
+
 def _mount_velocity(o: np.ndarray, pos: np.ndarray) -> np.ndarray:
-    vz = o[:, 0:1] * 1.0          # obs scaling: vz / 1, roll rate / 1, pitch rate / 1
-    p = o[:, 3:4]
-    q = o[:, 4:5]
+    vz, p, q = _field(o, "hull_vz"), _field(o, "roll_rate"), _field(o, "pitch_rate")
     return vz - pos[None, :, 0] * q + pos[None, :, 1] * p
 
 
@@ -81,7 +85,8 @@ class ModalSkyhookController:
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         o, single = as_batch(obs)
-        modal = -self.c[None, :] * np.stack([o[:, 0], o[:, 4], o[:, 3]], axis=1)
+        rates = np.concatenate([_field(o, "hull_vz"), _field(o, "pitch_rate"), _field(o, "roll_rate")], axis=1)
+        modal = -self.c[None, :] * rates
         f = modal @ self.alloc.T
         a = np.clip(f / self.fmax, -1.0, 1.0).astype(np.float32)
         return (a[0] if single else a), state

@@ -12,6 +12,7 @@ import pytest
 import tracked_env  # noqa: F401
 from agents.passive import PassiveController
 from agents.skyhook import ModalSkyhookController, SkyhookController
+from tracked_env.observation import N_BASE_OBS, OBS
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,17 +37,17 @@ def test_each_controller_drives_a_short_episode(ctl):
 
 
 def test_skyhook_force_opposes_hull_motion():
-    obs = np.zeros(37, np.float32)
-    obs[0] = 0.2                                  # hull moving up
+    obs = np.zeros(N_BASE_OBS, np.float32)
+    obs[OBS["hull_vz"]] = 0.2                     # hull moving up
     for ctl in (SkyhookController(c_sky=4000.0), ModalSkyhookController(c_heave=3e4, c_pitch=0, c_roll=0)):
         a, _ = ctl.predict(obs)
         assert np.all(a < 0)                      # push the hull down
     obs[:] = 0
-    obs[4] = 0.5                                  # nose pitching down
+    obs[OBS["pitch_rate"]] = 0.5                  # nose pitching down
     a, _ = SkyhookController(c_sky=4000.0).predict(obs)
     assert np.all(a[[0, 4]] > 0) and np.all(a[[3, 7]] < 0)   # lift the front, pull down the rear
     obs[:] = 0
-    obs[3] = 0.5                                  # rolling: left side rising
+    obs[OBS["roll_rate"]] = 0.5                   # rolling: left side rising
     a, _ = ModalSkyhookController(c_heave=0, c_pitch=0, c_roll=1e4).predict(obs)
     assert np.all(a[:4] < 0) and np.all(a[4:] > 0)
 
@@ -81,7 +82,7 @@ def test_training_smoke_each_algorithm(tmp_path, algo):
         assert (tmp_path / algo / f).exists(), f
     from agents.sb3 import SB3Agent
     agent = SB3Agent(tmp_path / algo)
-    a, _ = agent.predict(np.zeros(37, np.float32))
+    a, _ = agent.predict(np.zeros(N_BASE_OBS, np.float32))
     assert a.shape == (8,)
 
 
