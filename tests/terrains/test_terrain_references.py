@@ -1,0 +1,140 @@
+"""Terrain lookups (Python side and the kernels' grid vector) against the slow references of tests/naive.py.
+
+The references take the terrain's raw definition (origin, cell_m, the node arrays) and never its
+``grid_vector()``: an origin or size that the grid vector got wrong by one cell would otherwise move the
+kernel and ``Terrain.height`` together and pass.
+"""
+import numpy as np
+import pytest
+
+import naive
+from terrains import Terrain
+from terrains.terrain import MultiPassState
+from tracked_env.sim import TerrainBank
+from tracked_env.sim import soil as K
+from tracked_env.sim import state as ST
+
+
+def _terrain(rng, n_soils=3):
+    nx, ny = int(rng.integers(3, 90)), int(rng.integers(3, 70))
+    cell = float(rng.choice([0.05, 0.1, 0.137, 0.5]))
+    origin = tuple(rng.uniform(-20, 20, 2))
+    xs = origin[0] + cell * np.arange(nx)
+    ys = origin[1] + cell * np.arange(ny)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    elev = 0.3 * np.sin(4.1 * X / cell) * np.cos(2.3 * Y / cell) + rng.normal(0, 0.1, (nx, ny)) + 0.05 * X
+    soils = ["sandy_loam", "clayey_soil", "rigid", "snow"][:n_soils]
+    idx = rng.integers(0, n_soils, (nx, ny))
+    rut = np.where(rng.random((nx, ny)) < 0.3, rng.uniform(0, 0.05, (nx, ny)), 0.0)
+    t = Terrain(elev, cell, soils, soil_index=idx, origin=origin, base_rut=rut)
+    return t
+
+
+def _inside(rng, t, m):
+    nx, ny = t.shape
+    fx = rng.uniform(0, nx - 1, m)
+    fy = rng.uniform(0, ny - 1, m)
+    fx[: m // 4] = rng.integers(0, nx - 1, m // 4)       # on node lines
+    return t.origin[0] + fx * t.cell_m, t.origin[1] + fy * t.cell_m
+
+
+def test_grid_vector_and_bounds_mean_origin_cell_and_node_counts():
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        t = _terrain(rng)
+        nx, ny = t.shape
+        np.testing.assert_array_equal(t.grid_vector(), [t.origin[0], t.origin[1], t.cell_m, nx, ny])
+        assert t.bounds == pytest.approx((t.origin[0], t.origin[0] + (nx - 1) * t.cell_m,
+                                          t.origin[1], t.origin[1] + (ny - 1) * t.cell_m), rel=1e-15, abs=1e-12)
+
+
+def test_terrain_height_is_the_bilinear_interpolant_of_the_nodes():
+    rng = np.random.default_rng(2)
+    for _ in range(15):
+        t = _terrain(rng)
+        elev = t.elevation.astype(np.float64)          # the stored (float32) node values
+        for x, y in zip(*_inside(rng, t, 80)):
+            ref = naive.bilinear_at(elev, t.origin[0], t.origin[1], t.cell_m, x, y)
+            assert t.height(x, y) == pytest.approx(ref, abs=1e-11)
+
+
+def test_rut_and_surface_are_bilinear_in_the_multipass_state():
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        t = _terrain(rng)
+        dense = t.state.dense("rut").astype(np.float64)
+        for x, y in zip(*_inside(rng, t, 50)):
+            ref = naive.bilinear_at(dense, t.origin[0], t.origin[1], t.cell_m, x, y)
+            assert t.rut_at(x, y) == pytest.approx(ref, abs=1e-12)
+            h = naive.bilinear_at(t.elevation.astype(np.float64), t.origin[0], t.origin[1], t.cell_m, x, y)
+            assert t.surface(x, y) == pytest.approx(h - ref, abs=1e-11)
+
+
+def test_base_ruts_carry_the_virgin_pressure_at_their_depth():
+    """A terrain's own ruts: p_max = k_eq(b) z^n on soil (b = 0.3 m), nothing on rigid ground."""
+    rng = np.random.default_rng(4)
+    t = _terrain(rng)
+    rut = t.base_rut.astype(np.float64)
+    pm = t.state.dense("p_max").astype(np.float64)
+    for i in range(t.shape[0]):
+        for j in range(t.shape[1]):
+            s = t.soils[t.soil_index[i, j]]
+            if s.rigid or rut[i, j] == 0:
+                assert pm[i, j] == 0.0 and t.state.value(i, j) == 0.0
+            else:
+                want = (s.k_c / 0.3 + s.k_phi) * rut[i, j] ** s.n
+                assert pm[i, j] == pytest.approx(want, rel=1e-6)    # stored as float32
+                assert t.state.value(i, j) == pytest.approx(rut[i, j], rel=1e-7)
+
+
+def test_soil_at_is_the_soil_of_the_nearest_node():
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        t = _terrain(rng)
+        nx, ny = t.shape
+        for x, y in zip(*_inside(rng, t, 60)):
+            i, j = naive.nearest_node_at(t.origin[0], t.origin[1], t.cell_m, nx, ny, x, y)
+            assert t.soil_at(x, y) is t.soils[t.soil_index[i, j]]
+
+
+def test_kernel_lookup_on_a_padded_bank_slot_is_the_terrains_interpolant():
+    """Two terrains of different sizes in one padded bank: each slot's grid vector gives its own origin and
+    true size; the kernel's cell, bilinear value, nearest soil node and rut agree with the references on
+    that terrain alone, and a point beyond the true size (inside the padding) is off the map."""
+    rng = np.random.default_rng(6)
+    ta, tb = _terrain(rng), _terrain(rng)
+    shape = (max(ta.shape[0], tb.shape[0]) + 5, max(ta.shape[1], tb.shape[1]) + 3)
+    bank = TerrainBank(2, shape)
+    bank.load(0, ta)
+    bank.load(1, tb)
+    for k, t in enumerate((ta, tb)):
+        gv = bank.gv[k]
+        elev = t.elevation.astype(np.float64)
+        st = t.state
+        dense = st.dense("rut").astype(np.float64)
+        nx, ny = t.shape
+        for x, y in zip(*_inside(rng, t, 80)):
+            i, j, tx, ty = K.grid_cell(gv, x, y)
+            assert i >= 0
+            ref = naive.bilinear_at(elev, t.origin[0], t.origin[1], t.cell_m, x, y)
+            assert K.bilinear(bank.elev[k], i, j, tx, ty) == pytest.approx(ref, abs=1e-11)
+            ni, nj = K.nearest_node(i, j, tx, ty)
+            ri, rj = naive.nearest_node_at(t.origin[0], t.origin[1], t.cell_m, nx, ny, x, y)
+            assert bank.soil_index[k, ni, nj] == t.soil_index[ri, rj]
+            rr = naive.bilinear_at(dense, t.origin[0], t.origin[1], t.cell_m, x, y)
+            assert ST.tile_bilinear(st.tile_map, st.rut, i, j, tx, ty) == pytest.approx(rr, abs=1e-12)
+        x_pad = t.origin[0] + (nx - 1 + 0.5) * t.cell_m
+        assert K.grid_cell(gv, x_pad, t.origin[1])[0] == -1
+
+
+def test_multipass_state_copy_is_deep_and_equal():
+    rng = np.random.default_rng(7)
+    t = _terrain(rng)
+    c = t.state.copy()
+    assert isinstance(c, MultiPassState)
+    np.testing.assert_array_equal(c.dense("rut"), t.state.dense("rut"))
+    np.testing.assert_array_equal(c.dense("p_max"), t.state.dense("p_max"))
+    ST.tile_write_max(c.tile_map, c.rut, c.p_max, c.count, 0, 0, 9.0, 9.0)
+    assert t.state.value(0, 0) != 9.0
+    t.reset_state()
+    np.testing.assert_array_equal(t.state.dense("rut"), t.base_state.dense("rut"))
