@@ -1,6 +1,6 @@
 """The environment logic for N vehicles at once: what the single env and the vector envs share.
 
-``EnvConfig`` validates the constructor arguments once.  ``VehicleBatch`` owns one ``Simulator`` with
+``EnvConfig`` (``tracked_env.config``) holds the validated constructor arguments.  ``VehicleBatch`` owns one ``Simulator`` with
 ``n_envs`` vehicles on a ``TerrainBank`` of ``n_terrains`` slots, and does, for any subset of vehicles,
 what an env does: reset (choose a terrain, place the vehicle, settle it), step (scale actions, steer, run
 the kernel, build observations, weight the reward terms, decide termination) and the per-episode ISO 2631-1
@@ -13,336 +13,31 @@ that vehicle's random generator); when every slot is used up, the first slot no 
 gets a fresh draw.  A single env (one vehicle, one slot, one episode per terrain) thus draws a new terrain
 every episode, and a batch of 256 vehicles on 16 slots draws one terrain per 16 episodes instead of one per
 episode (terrain generation costs ~0.2-0.6 s; the kernel ~0.2 ms per vehicle and control step).
+
+The parts it composes live beside it: the observation layout and its
+kernels in ``tracked_env.observation``, the reward terms in ``tracked_env.reward``, the episode metrics in
+``tracked_env.comfort``.  ``_Batched`` is what the two vector envs add on top of a batch (per-sub-env seeds
+and generators, resets, autoreset of finished sub-envs).
 """
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
 
-from tracked_env.comfort import AXES, K_COMFORT, comfort_category
-from tracked_env.params import VehicleParams
+from tracked_env.comfort import EpisodeAccumulator
+from tracked_env.config import EnvConfig, check_action, check_int, check_seed
+from tracked_env.observation import (OBS_LIMIT, PREVIEW_FIELD, base_observation, finite_clipped32, obs_layout,
+                                     preview_batch)
+from tracked_env.reward import F_DIVERGED, FLAGS, TERMS, reward_terms
 from tracked_env.sim import Simulator, TerrainBank
 from tracked_env.sim import layout as L
 from tracked_env.sim.driver import pursuit_batch
-from tracked_env.jit import njit
-from tracked_env.sim.soil import bilinear, grid_cell
-from tracked_env.sim.state import tile_bilinear
 
-DEFAULT_REWARD_WEIGHTS = {
-    "seat_vertical": 1.0, "seat_horizontal": 1.0, "roll_acc": 0.63 ** 2, "pitch_acc": 0.40 ** 2,
-    "roll_angle": 1.0, "pitch_angle": 1.0, "effort": 0.01, "bump_stop": 0.1,
-}
-TERMS = tuple(DEFAULT_REWARD_WEIGHTS)
-N_BASE_OBS = 37
-OBS_LIMIT = 10.0
 SETTLE_S = 0.5          # [s] of zero actuator force after placing a vehicle (not part of the episode)
 RESET_KEYS = ("keep_ruts", "preset", "terrain")
-
-
-def check_number(owner: str, name: str, v: Any, lo: float, hi: float, lo_open: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-        raise ValueError(f"{owner}.{name} = {v!r} must be a finite number in [{lo}, {hi}]")
-    if v < lo or v > hi or (lo_open and v == lo):
-        raise ValueError(f"{owner}.{name} = {v!r} is outside the valid range "
-                         f"{'(' if lo_open else '['}{lo}, {hi}]")
-    return float(v)
-
-
-def check_int(owner: str, name: str, v: Any, lo: int, hi: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
-        raise ValueError(f"{owner}.{name} = {v!r} must be an integer in [{lo}, {hi}]")
-    return int(v)
-
-
-class EnvConfig:
-    """The validated arguments of ``TrackedVehicleEnv`` (see its docstring); ``owner`` names the class in
-    error messages."""
-
-    def __init__(self, owner: str = "TrackedVehicleEnv", terrain: Any = "mixed_offroad", target_speed: float = 5.0,
-                 episode_seconds: float = 30.0, control_dt: float = 0.02, sim_dt: float = 1e-3,
-                 actuator_force_max: float | None = None, actuator_bandwidth: float | None = None,
-                 reward_weights: dict | None = None, obs_noise: float = 0.0, preview: bool = False,
-                 preview_points: int = 10, preview_step_m: float = 0.5, previous_action: bool = False,
-                 tilt_limit: float = 0.8, vehicle: VehicleParams | None = None, split: str = "train",
-                 terrain_seed: int = 0):
-        from terrains import PRESETS, Terrain, TerrainConfig, TerrainSampler
-        o = owner
-        self.owner = owner
-        self.target_speed = check_number(o, "target_speed", target_speed, 0.0, 20.0)
-        self.episode_seconds = check_number(o, "episode_seconds", episode_seconds, 0.1, 3600.0)
-        self.sim_dt = check_number(o, "sim_dt", sim_dt, 1e-4, 3e-3)
-        self.control_dt = check_number(o, "control_dt", control_dt, self.sim_dt, 1.0)
-        n_sub = self.control_dt / self.sim_dt
-        if abs(n_sub - round(n_sub)) > 1e-6:
-            raise ValueError(f"{o}.control_dt = {control_dt} must be a whole multiple of sim_dt = {sim_dt}")
-        self.n_sub = int(round(n_sub))
-        self.obs_noise = check_number(o, "obs_noise", obs_noise, 0.0, 1.0)
-        self.tilt_limit = check_number(o, "tilt_limit", tilt_limit, 0.05, 1.5)
-        for name, v in (("preview", preview), ("previous_action", previous_action)):
-            if not isinstance(v, (bool, np.bool_)):
-                raise ValueError(f"{o}.{name} = {v!r} must be a bool")
-        self.preview = bool(preview)
-        self.previous_action = bool(previous_action)
-        self.preview_points = check_int(o, "preview_points", preview_points, 1, 100)
-        self.preview_step_m = check_number(o, "preview_step_m", preview_step_m, 0.05, 10.0)
-        vp = vehicle if vehicle is not None else VehicleParams()
-        if not isinstance(vp, VehicleParams):
-            raise ValueError(f"{o}.vehicle must be VehicleParams, got {type(vp).__name__}")
-        changes = {}
-        if actuator_force_max is not None:
-            changes["actuator_force_max"] = check_number(o, "actuator_force_max", actuator_force_max, 0.0, 1e5,
-                                                         lo_open=True)
-        if actuator_bandwidth is not None:
-            changes["actuator_bandwidth"] = check_number(o, "actuator_bandwidth", actuator_bandwidth, 0.1, 1e3)
-        self.vehicle = vp.replace(**changes) if changes else vp
-        self.reward_weights = dict(DEFAULT_REWARD_WEIGHTS)
-        if reward_weights is not None:
-            if not isinstance(reward_weights, dict):
-                raise ValueError(f"{o}.reward_weights must be a dict of term -> weight, got "
-                                 f"{type(reward_weights).__name__}")
-            unknown = sorted(set(reward_weights) - set(DEFAULT_REWARD_WEIGHTS))
-            if unknown:
-                raise ValueError(f"{o}.reward_weights: unknown term(s) {unknown}; valid: {sorted(TERMS)}")
-            for k, v in reward_weights.items():
-                self.reward_weights[k] = check_number(o, f"reward_weights[{k!r}]", v, 0.0, 1e6)
-        if split not in ("train", "test"):
-            raise ValueError(f"{o}.split = {split!r}; valid: 'train', 'test'")
-        self.split = split
-        self.terrain_seed = check_int(o, "terrain_seed", terrain_seed, 0, 2 ** 63 - 1)
-        if isinstance(terrain, Terrain):
-            self.fixed_terrain, self.samplers = terrain, []
-        elif isinstance(terrain, TerrainSampler):
-            self.fixed_terrain, self.samplers = None, [terrain]
-        elif isinstance(terrain, (str, TerrainConfig)) or (isinstance(terrain, (list, tuple)) and terrain):
-            names = list(terrain) if isinstance(terrain, (list, tuple)) else [terrain]
-            for nm in names:
-                if isinstance(nm, str) and nm not in PRESETS:
-                    raise ValueError(f"{o}.terrain = {nm!r} is not a preset; valid: {sorted(PRESETS)}")
-                if not isinstance(nm, (str, TerrainConfig)):
-                    raise ValueError(f"{o}.terrain list entries must be preset names or TerrainConfig, got "
-                                     f"{type(nm).__name__}")
-            self.fixed_terrain = None
-            # one seed stream per preset of the list; each episode picks a preset with the env's generator
-            self.samplers = [TerrainSampler(nm, seed=self.terrain_seed, split=split) for nm in names]
-        else:
-            raise ValueError(f"{o}.terrain must be a preset name, a list of them, a TerrainConfig, a TerrainSampler "
-                             f"or a Terrain, got {type(terrain).__name__}")
-        self.max_steps = int(math.ceil(self.episode_seconds / self.control_dt - 1e-9))
-        self.n_obs = N_BASE_OBS + (2 * self.preview_points if self.preview else 0) + \
-            (8 if self.previous_action else 0)
-
-
-def check_seed(seed: Any, what: str = "reset seed") -> int | None:
-    """None or an integer in [0, 2**63 - 1] (ValueError otherwise)."""
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2 ** 63:
-        raise ValueError(f"{what} = {seed!r} must be None or an integer in [0, 2**63 - 1]")
-    return int(seed)
-
-
-def check_action(a: Any, n_envs: int | None) -> np.ndarray:
-    """Actions as float64, shape (8,) or (n_envs, 8), finite (ValueError otherwise), clipped to [-1, 1]."""
-    want = (8,) if n_envs is None else (n_envs, 8)
-    if isinstance(a, (str, bytes, dict)):
-        raise ValueError(f"action must be a numeric array of shape {want}, got {type(a).__name__}")
-    try:
-        raw = np.asarray(a)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"action must be a numeric array of shape {want}: {err}") from None
-    if raw.dtype.kind not in "iuf":
-        raise ValueError(f"action must hold real numbers (integer or float dtype), got dtype {raw.dtype}; "
-                         f"shape {want}, values in [-1, 1]")
-    arr = raw.astype(np.float64)
-    if arr.shape != want:
-        raise ValueError(f"action must have shape {want}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"action has non-finite values {arr[~np.isfinite(arr)][:4]}; actions must be finite "
-                         "numbers in [-1, 1]")
-    return np.clip(arr, -1.0, 1.0)
-
-
-@njit
-def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, elev, gv, tmap, trut, result):
-    """Surface height (with each vehicle's own ruts) ahead of the left and right track, relative to the
-    hull's ground line, at ``n_points`` points ``step_m`` apart beyond the first road wheel [m]; 0 off the
-    map.  ``result`` (n, 2 n_points)."""
-    for e in range(state.shape[0]):
-        k = slot[e]
-        yaw = out[e, L.O_EULER + 2]
-        cx = math.cos(yaw)
-        sy = math.sin(yaw)
-        g = 0.5 * gauge[e]
-        zg = state[e, L.S_POS + 2] + ground_z[e]
-        for side in range(2):
-            off = g if side == 0 else -g
-            for i in range(n_points):
-                d = x_first[e] + (i + 1) * step_m
-                px = state[e, L.S_POS] + d * cx - off * sy
-                py = state[e, L.S_POS + 1] + d * sy + off * cx
-                ii, jj, tx, ty = grid_cell(gv[k], px, py)
-                v = 0.0
-                if ii >= 0:
-                    v = bilinear(elev[k], ii, jj, tx, ty) - tile_bilinear(tmap[e], trut[e], ii, jj, tx, ty) - zg
-                result[e, side * n_points + i] = v
-
-
-@njit
-def acc_add(ms, q4, roll, pitch, energy, skip, ms_sum, q4_sum, ring, mtvv2, roll2, pitch2, energy_sum, steps):
-    """One control step into the episode accumulators of every vehicle (``skip[e]``: a diverged step, its
-    accelerations and angles count as zero)."""
-    n1 = ring.shape[1]
-    for e in range(ms.shape[0]):
-        pos = steps[e] % n1
-        steps[e] += 1
-        m = min(steps[e], n1)
-        for a in range(6):
-            v = 0.0 if skip[e] else ms[e, a]
-            ring[e, pos, a] = v
-            ms_sum[e, a] += v
-            q4_sum[e, a] += 0.0 if skip[e] else q4[e, a]
-            run = 0.0
-            for k in range(n1):
-                run += ring[e, k, a]
-            run /= m
-            if run > mtvv2[e, a]:
-                mtvv2[e, a] = run
-        r = 0.0 if skip[e] else roll[e]
-        p = 0.0 if skip[e] else pitch[e]
-        roll2[e] += r * r
-        pitch2[e] += p * p
-        energy_sum[e] += energy[e]
-
-
-@njit
-def reward_terms(out, act, w, tilt, max_steps, steps, terms, reward, term, trunc, flags):
-    """The weighted reward terms (order ``TERMS``), their sum, termination (diverged, rollover, off the map:
-    ``flags`` rows) and truncation by the step limit, for every vehicle after a control step."""
-    for e in range(out.shape[0]):
-        ms0 = out[e, L.O_ISO_MS]
-        ms1 = out[e, L.O_ISO_MS + 1]
-        ms2 = out[e, L.O_ISO_MS + 2]
-        roll = out[e, L.O_EULER]
-        pitch = out[e, L.O_EULER + 1]
-        eff = 0.0
-        for j in range(act.shape[1]):
-            eff += act[e, j] * act[e, j]
-        eff /= act.shape[1]
-        terms[e, 0] = -w[0] * ms2
-        terms[e, 1] = -w[1] * (ms0 + ms1)
-        terms[e, 2] = -w[2] * out[e, L.O_ISO_MS + 3]
-        terms[e, 3] = -w[3] * out[e, L.O_ISO_MS + 4]
-        terms[e, 4] = -w[4] * roll * roll
-        terms[e, 5] = -w[5] * pitch * pitch
-        terms[e, 6] = -w[6] * eff
-        terms[e, 7] = -w[7] * out[e, L.O_STOP_I] / 1000.0
-        status = int(out[e, L.O_STATUS])
-        div = (status & L.STATUS_DIVERGED) != 0
-        for j in range(8):
-            if not math.isfinite(terms[e, j]):
-                div = True
-        r = 0.0
-        for j in range(8):
-            if div:
-                terms[e, j] = 0.0
-            r += terms[e, j]
-        reward[e] = r
-        off = (status & L.STATUS_OFF_MAP) != 0
-        roll_over = abs(roll) > tilt or abs(pitch) > tilt
-        flags[0, e] = div
-        flags[1, e] = roll_over
-        flags[2, e] = off
-        steps[e] += 1
-        term[e] = div or roll_over or off
-        trunc[e] = steps[e] >= max_steps and not term[e]
-
-
-@njit
-def base_observation(state, out, fmax, o):
-    """Columns 0..36 of the observation (see the table in ``tracked_env.env``)."""
-    for e in range(state.shape[0]):
-        o[e, 0] = state[e, L.S_VEL + 2]
-        o[e, 1] = out[e, L.O_EULER] / 0.2
-        o[e, 2] = out[e, L.O_EULER + 1] / 0.2
-        o[e, 3] = state[e, L.S_OMEGA]
-        o[e, 4] = state[e, L.S_OMEGA + 1]
-        for j in range(3):
-            o[e, 5 + j] = out[e, L.O_SEAT + j] / 5.0
-        o[e, 8] = out[e, L.O_FWD] / 10.0
-        for j in range(10):
-            o[e, 9 + j] = out[e, L.O_STROKE + j] / 0.1
-            o[e, 19 + j] = out[e, L.O_STROKE_RATE + j] / 0.5
-        for j in range(8):
-            o[e, 29 + j] = state[e, L.S_ACT + j] / fmax
-
-
-@njit
-def finite_clipped32(o, limit, res):
-    """NaN -> 0, +-inf and beyond +-limit -> +-limit, as float32."""
-    for e in range(o.shape[0]):
-        for j in range(o.shape[1]):
-            v = o[e, j]
-            if v != v:
-                v = 0.0
-            elif v > limit:
-                v = limit
-            elif v < -limit:
-                v = -limit
-            res[e, j] = v
-
-
-class EpisodeAccumulator:
-    """Per-episode ISO 2631-1 metrics for n vehicles from the per-step kernel outputs.
-
-    Per axis a_w (r.m.s. of the whole episode), VDV (fourth-power sum at the simulator rate), MTVV (largest
-    1 s running r.m.s., exact from the per-step mean squares when 1 s is a whole number of steps), a_v and
-    the comfort category, pitch and roll r.m.s., actuator energy."""
-
-    def __init__(self, n: int, dt: float):
-        self.n, self.dt = n, float(dt)
-        self.n1 = max(1, int(round(1.0 / self.dt)))
-        self.ms_sum = np.zeros((n, 6))
-        self.q4 = np.zeros((n, 6))
-        self.ring = np.zeros((n, self.n1, 6))
-        self.mtvv2 = np.zeros((n, 6))
-        self.roll2 = np.zeros(n)
-        self.pitch2 = np.zeros(n)
-        self.energy = np.zeros(n)
-        self.steps = np.zeros(n, dtype=np.int64)
-
-    def clear(self, idx) -> None:
-        for a in (self.ms_sum, self.q4, self.ring, self.mtvv2, self.roll2, self.pitch2, self.energy, self.steps):
-            a[idx] = 0
-
-    def add(self, ms, q4, roll, pitch, energy, skip=None) -> None:
-        """One control step of every vehicle: mean squares (n, 6), fourth-power sums (n, 6), angles (n,),
-        actuator energy (n,); ``skip`` (n,) bool: diverged steps (count as zero)."""
-        if skip is None:
-            skip = np.zeros(self.n, dtype=np.bool_)
-        c = np.ascontiguousarray
-        acc_add(c(ms, dtype=np.float64), c(q4, dtype=np.float64), c(roll, dtype=np.float64),
-                c(pitch, dtype=np.float64), c(energy, dtype=np.float64), c(skip, dtype=np.bool_), self.ms_sum, self.q4, self.ring, self.mtvv2,
-                self.roll2, self.pitch2, self.energy, self.steps)
-
-    def metrics(self, e: int) -> dict:
-        k = int(self.steps[e])
-        if k == 0:
-            return {}
-        out = {}
-        for a, ax in enumerate(AXES):
-            out[f"a_w_{ax}"] = float(math.sqrt(self.ms_sum[e, a] / k))
-            out[f"vdv_{ax}"] = float(self.q4[e, a] ** 0.25)
-            out[f"mtvv_{ax}"] = float(math.sqrt(self.mtvv2[e, a]))
-        out["a_v"] = float(math.sqrt(sum((K_COMFORT[ax] * out[f"a_w_{ax}"]) ** 2 for ax in AXES[:5])))
-        out["comfort"] = comfort_category(out["a_v"])
-        out["roll_rms_rad"] = float(math.sqrt(self.roll2[e] / k))
-        out["pitch_rms_rad"] = float(math.sqrt(self.pitch2[e] / k))
-        out["actuator_energy_j"] = float(self.energy[e])
-        out["steps"] = k
-        out["seconds"] = k * self.dt
-        return out
 
 
 class VehicleBatch:
@@ -372,6 +67,7 @@ class VehicleBatch:
         self.acc = EpisodeAccumulator(self.n, cfg.control_dt)
         vp = cfg.vehicle
         self._fmax = vp.actuator_force_max
+        self._fmax_e = np.full(self.n, vp.actuator_force_max)   # per vehicle: the observation's scale
         self._ground_z = np.full(self.n, vp.ground_z)
         self._x_first = np.full(self.n, vp.road_wheel_x[0])
         self._gauge = np.full(self.n, vp.track_gauge)
@@ -385,8 +81,9 @@ class VehicleBatch:
         self._reward = np.zeros(self.n)
         self._term = np.zeros(self.n, dtype=np.bool_)
         self._trunc = np.zeros(self.n, dtype=np.bool_)
-        self._flags = np.zeros((3, self.n), dtype=np.bool_)
+        self._flags = np.zeros((len(FLAGS), self.n), dtype=np.bool_)
         self._obs = np.zeros((self.n, cfg.n_obs))
+        self._layout = obs_layout(cfg)
         self.lookahead = max(3.0, 1.0 * cfg.target_speed)
 
     # terrains ----------------------------------------------------------------------------------------
@@ -564,9 +261,9 @@ class VehicleBatch:
                      self._term, self._trunc, self._flags)
         self.last_action[...] = actions
         self.acc.add(out[:, L.O_ISO_MS:L.O_ISO_MS + 6], out[:, L.O_ISO_Q4:L.O_ISO_Q4 + 6], out[:, L.O_EULER],
-                     out[:, L.O_EULER + 1], out[:, L.O_ACT_E], self._flags[0])
+                     out[:, L.O_EULER + 1], out[:, L.O_ACT_E], self._flags[F_DIVERGED])
         terms = {k: self._terms[:, j] for j, k in enumerate(TERMS)}
-        flags = {"diverged": self._flags[0], "rollover": self._flags[1], "off_map": self._flags[2]}
+        flags = {k: self._flags[j] for j, k in enumerate(FLAGS)}
         return self._reward, self._term, self._trunc, terms, flags
 
     # observation ----------------------------------------------------------------------------------------
@@ -576,16 +273,15 @@ class VehicleBatch:
         cfg, s = self.cfg, self.sim
         st, out = s.state, s.out
         o = self._obs
-        base_observation(st, out, self._fmax, o)
-        k = N_BASE_OBS
+        base_observation(st, out, self._fmax_e, o)
+        lay = self._layout
         if cfg.preview:
             b = s.bank
             preview_batch(st, out, self._ground_z, self._x_first, self._gauge, cfg.preview_points,
                           cfg.preview_step_m, s.slot, b.elev, b.gv, s.tmap, s.trut, self._preview)
-            o[:, k:k + 2 * cfg.preview_points] = self._preview / 0.2
-            k += 2 * cfg.preview_points
+            o[:, lay["preview"]] = self._preview / PREVIEW_FIELD[2]
         if cfg.previous_action:
-            o[:, k:k + 8] = self.last_action
+            o[:, lay["previous_action"]] = self.last_action
         if cfg.obs_noise > 0 and rngs is not None:
             for e, rng in enumerate(rngs):
                 if rng is not None:
@@ -604,3 +300,68 @@ class VehicleBatch:
             "actuator_energy": out[:, L.O_ACT_E].copy(), "stop_impulse": out[:, L.O_STOP_I].copy(),
             "forward_speed": out[:, L.O_FWD].copy(), "x": st[:, L.S_POS].copy(), "y": st[:, L.S_POS + 1].copy(),
         }
+
+
+class _Batched:
+    """What the two vector envs (``tracked_env.vector.TrackedVectorEnv``, ``tracked_env.sb3_vec.TrackedVecEnv``)
+    share: the batch, one random generator per sub-env, reset and step."""
+
+    def _setup(self, owner: str, num_envs: int, n_terrains, episodes_per_terrain, max_episode_steps,
+               env_kwargs: dict) -> None:
+        self.cfg = EnvConfig(owner, max_episode_steps=max_episode_steps, **env_kwargs)
+        self.batch = VehicleBatch(self.cfg, num_envs, n_terrains, episodes_per_terrain)
+        self.n = self.batch.n
+        self.single_obs_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (self.cfg.n_obs,), dtype=np.float32)
+        self.single_act_space = spaces.Box(-1.0, 1.0, (8,), dtype=np.float32)
+        self.rngs: list[np.random.Generator] | None = None
+        self.seeds: list[int | None] = [None] * self.n
+
+    def _seed_list(self, seed) -> list:
+        if seed is None:
+            return [None] * self.n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            check_seed(seed)
+            return [int(seed) + i for i in range(self.n)]
+        if not isinstance(seed, (list, tuple, np.ndarray)):
+            raise ValueError(f"reset seed = {seed!r} must be None, an integer >= 0 or a list of num_envs of them")
+        seeds = [check_seed(s, "reset seed[i]") for s in seed]
+        if len(seeds) != self.n:
+            raise ValueError(f"reset seed: a list of {len(seeds)} seeds for num_envs = {self.n}")
+        return seeds
+
+    def _reset_envs(self, idx: np.ndarray, seeds: list, options: dict | None) -> None:
+        if self.rngs is None:
+            self.rngs = [seeding.np_random(None)[0] for _ in range(self.n)]
+        for e in idx:
+            if seeds[e] is not None:
+                self.rngs[e], self.seeds[e] = seeding.np_random(int(seeds[e]))
+        self.batch.reset(idx, [self.rngs[e] for e in idx], options)
+
+    def _reset_finished(self, obs: np.ndarray, done: np.ndarray) -> None:
+        """Same-step autoreset: reset the sub-envs in ``done`` and put their first observations into ``obs``."""
+        idx = np.flatnonzero(done)
+        self.batch.reset(idx, [self.rngs[e] for e in idx], None)
+        fresh = self.batch.observe([self.rngs[e] if done[e] else None for e in range(self.n)])
+        obs[idx] = fresh[idx]
+
+    def _step_arrays(self, actions, autoreset: np.ndarray | None):
+        """Step every vehicle; the sub-envs flagged in ``autoreset`` are reset instead (NEXT_STEP)."""
+        if self.batch.sim is None or self.rngs is None:
+            raise RuntimeError(f"{self.cfg.owner}.step called before reset")
+        a = check_action(actions, self.n)
+        reward, term, trunc, terms, flags = self.batch.step(a)
+        # copies: the batch's arrays are overwritten by the next step
+        reward, term, trunc = reward.copy(), term.copy(), trunc.copy()
+        terms = {k: v.copy() for k, v in terms.items()}
+        flags = {k: v.copy() for k, v in flags.items()}
+        if autoreset is not None and autoreset.any():
+            idx = np.flatnonzero(autoreset)
+            self.batch.reset(idx, [self.rngs[e] for e in idx], None)
+            reward[idx] = 0.0
+            term[idx] = False
+            trunc[idx] = False
+            for v in terms.values():
+                v[idx] = 0.0
+            for v in flags.values():
+                v[idx] = False
+        return reward, term, trunc, terms, flags

@@ -12,6 +12,11 @@ Metrics (Sec. 6, 8 and Annex C): weighted r.m.s. ``a_w``, running r.m.s. with 1 
 maximum MTVV, VDV, crest factor, the vibration total value ``a_v = sqrt(sum k_i^2 a_wi^2)`` with the comfort
 multiplying factors (seat translational x, y, z: 1; rotational with We: roll 0.63, pitch 0.40, yaw 0.20
 m/rad), and the comfort category of Annex C.
+
+Per episode (``EpisodeAccumulator``, kernel ``acc_add``): the same metrics for n vehicles at once from the
+simulator's per-control-step outputs (mean squares and fourth-power sums of the weighted seat signals), as
+``tracked_env.wrappers.EpisodeMetrics`` and the vector envs report them.  This module imports only
+``tracked_env.jit`` and numpy (scipy inside ``weight``): never the simulator or Gymnasium.
 """
 from __future__ import annotations
 
@@ -52,6 +57,7 @@ Q_BUTTER = 1.0 / math.sqrt(2.0)
 K_COMFORT = {"x": 1.0, "y": 1.0, "z": 1.0, "roll": 0.63, "pitch": 0.40, "yaw": 0.20}
 AXIS_WEIGHTING = {"x": "Wd", "y": "Wd", "z": "Wk", "roll": "We", "pitch": "We", "yaw": "We"}
 AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+N_AXES = len(AXES)
 # Annex C: approximate reactions to a_v in public transport [m/s^2]; the bands overlap in the standard,
 # here each category ends at the upper limit of its band
 CATEGORIES = ((0.315, "not uncomfortable"), (0.63, "a little uncomfortable"), (1.0, "fairly uncomfortable"),
@@ -221,3 +227,83 @@ def seat_metrics(acc: dict[str, np.ndarray], fs: float) -> dict:
     out["a_v"] = vibration_total_value(aw_axes)
     out["comfort"] = comfort_category(out["a_v"])
     return out
+
+
+# ---- per-episode metrics of n vehicles from the per-step kernel outputs -------------------------------------
+@njit
+def acc_add(ms, q4, roll, pitch, energy, skip, ms_sum, q4_sum, ring, mtvv2, roll2, pitch2, energy_sum, steps):
+    """One control step into the episode accumulators of every vehicle (``skip[e]``: a diverged step, its
+    accelerations and angles count as zero)."""
+    n1 = ring.shape[1]
+    for e in range(ms.shape[0]):
+        pos = steps[e] % n1
+        steps[e] += 1
+        m = min(steps[e], n1)
+        for a in range(N_AXES):
+            v = 0.0 if skip[e] else ms[e, a]
+            ring[e, pos, a] = v
+            ms_sum[e, a] += v
+            q4_sum[e, a] += 0.0 if skip[e] else q4[e, a]
+            run = 0.0
+            for k in range(n1):
+                run += ring[e, k, a]
+            run /= m
+            if run > mtvv2[e, a]:
+                mtvv2[e, a] = run
+        r = 0.0 if skip[e] else roll[e]
+        p = 0.0 if skip[e] else pitch[e]
+        roll2[e] += r * r
+        pitch2[e] += p * p
+        energy_sum[e] += energy[e]
+
+
+class EpisodeAccumulator:
+    """Per-episode ISO 2631-1 metrics for n vehicles from the per-step kernel outputs.
+
+    Per axis a_w (r.m.s. of the whole episode), VDV (fourth-power sum at the simulator rate), MTVV (largest
+    1 s running r.m.s., exact from the per-step mean squares when 1 s is a whole number of steps), a_v and
+    the comfort category, pitch and roll r.m.s., actuator energy."""
+
+    def __init__(self, n: int, dt: float):
+        self.n, self.dt = n, float(dt)
+        self.n1 = max(1, int(round(1.0 / self.dt)))
+        self.ms_sum = np.zeros((n, N_AXES))
+        self.q4 = np.zeros((n, N_AXES))
+        self.ring = np.zeros((n, self.n1, N_AXES))
+        self.mtvv2 = np.zeros((n, N_AXES))
+        self.roll2 = np.zeros(n)
+        self.pitch2 = np.zeros(n)
+        self.energy = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+
+    def clear(self, idx) -> None:
+        for a in (self.ms_sum, self.q4, self.ring, self.mtvv2, self.roll2, self.pitch2, self.energy, self.steps):
+            a[idx] = 0
+
+    def add(self, ms, q4, roll, pitch, energy, skip=None) -> None:
+        """One control step of every vehicle: mean squares (n, N_AXES), fourth-power sums (n, N_AXES), angles
+        (n,), actuator energy (n,); ``skip`` (n,) bool: diverged steps (count as zero)."""
+        if skip is None:
+            skip = np.zeros(self.n, dtype=np.bool_)
+        c = np.ascontiguousarray
+        acc_add(c(ms, dtype=np.float64), c(q4, dtype=np.float64), c(roll, dtype=np.float64),
+                c(pitch, dtype=np.float64), c(energy, dtype=np.float64), c(skip, dtype=np.bool_), self.ms_sum, self.q4,
+                self.ring, self.mtvv2, self.roll2, self.pitch2, self.energy, self.steps)
+
+    def metrics(self, e: int) -> dict:
+        k = int(self.steps[e])
+        if k == 0:
+            return {}
+        out = {}
+        for a, ax in enumerate(AXES):
+            out[f"a_w_{ax}"] = float(math.sqrt(self.ms_sum[e, a] / k))
+            out[f"vdv_{ax}"] = float(self.q4[e, a] ** 0.25)
+            out[f"mtvv_{ax}"] = float(math.sqrt(self.mtvv2[e, a]))
+        out["a_v"] = float(math.sqrt(sum((K_COMFORT[ax] * out[f"a_w_{ax}"]) ** 2 for ax in AXES[:5])))
+        out["comfort"] = comfort_category(out["a_v"])
+        out["roll_rms_rad"] = float(math.sqrt(self.roll2[e] / k))
+        out["pitch_rms_rad"] = float(math.sqrt(self.pitch2[e] / k))
+        out["actuator_energy_j"] = float(self.energy[e])
+        out["steps"] = k
+        out["seconds"] = k * self.dt
+        return out

@@ -6,26 +6,29 @@ everything else at the simulator rate), then the observation is built, the rewar
 summed, and termination is decided.  A pure-pursuit driver follows the terrain's course at the target speed;
 the agent controls only the suspension.
 
-Observation (float32, all scaled to roughly [-1, 1], clipped to [-10, 10]):
+Observation (float32, all scaled to roughly [-1, 1], clipped to [-10, 10]; the fields by name in
+``tracked_env.observation.OBS``, this table is checked against its ``OBS_FIELDS``):
 
 | index | quantity | unit | scaling |
 |---|---|---|---|
-| 0 | hull vertical velocity (world z) | m/s | / 1 |
-| 1, 2 | roll, pitch | rad | / 0.2 |
-| 3, 4 | roll rate, pitch rate (body) | rad/s | / 1 |
-| 5, 6, 7 | seat acceleration x, y, z (hull frame, no gravity) | m/s^2 | / 5 |
-| 8 | forward speed | m/s | / 10 |
-| 9..18 | wheel strokes, left wheels 1-5 then right (+ bump) | m | / 0.1 |
-| 19..28 | wheel stroke rates | m/s | / 0.5 |
-| 29..36 | actuator forces, left stations 1-4 then right | N | / force limit |
-| 37.. | (preview=True) terrain height ahead of the left and right track, relative to the hull's ground line, at `preview_points` points `preview_step_m` apart | m | / 0.2 |
-| .. | (previous_action=True) the previous action | - | 1 |
+| 0 | `hull_vz`: hull vertical velocity (world z) | m/s | / 1 |
+| 1 | `roll`: roll angle (ZYX Euler angles) | rad | / 0.2 |
+| 2 | `pitch`: pitch angle (ZYX Euler angles) | rad | / 0.2 |
+| 3 | `roll_rate`: roll rate (body x) | rad/s | / 1 |
+| 4 | `pitch_rate`: pitch rate (body y) | rad/s | / 1 |
+| 5..7 | `seat_acc`: seat acceleration x, y, z (hull frame, no gravity) | m/s^2 | / 5 |
+| 8 | `forward_speed`: forward speed | m/s | / 10 |
+| 9..18 | `stroke`: wheel strokes, left wheels 1-5 then right (+ bump) | m | / 0.1 |
+| 19..28 | `stroke_rate`: wheel stroke rates | m/s | / 0.5 |
+| 29..36 | `actuator_force`: actuator forces, left stations 1-4 then right | N | / force limit |
+| 37.. | `preview`: (preview=True) terrain height ahead of the left then the right track above the hull's ground line, `preview_points` points `preview_step_m` apart | m | / 0.2 |
+| .. | `previous_action`: (previous_action=True) the previous action | - | / 1 |
 
 Action: ``Box(-1, 1, (8,))``, times the actuator force limit [N], positive pushes the wheel down (hull up);
 values outside the box are clipped; NaN or inf raise ValueError.
 
 Reward: the sum of the named terms in ``info["reward_terms"]`` (each already multiplied by its weight,
-``reward_weights`` overrides the defaults in ``DEFAULT_REWARD_WEIGHTS``):
+``reward_weights`` overrides the defaults in ``DEFAULT_REWARD_WEIGHTS``; the terms in ``tracked_env.reward``):
 ``seat_vertical`` -Wk-weighted seat z acceleration squared (mean over the step) [(m/s^2)^2];
 ``seat_horizontal`` -Wd-weighted x and y, squared; ``roll_acc`` / ``pitch_acc`` -We-weighted angular
 accelerations squared (weights 0.63^2 and 0.40^2: ISO 2631-1's comfort factors, so these four terms make
@@ -43,11 +46,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from tracked_env.batch import (DEFAULT_REWARD_WEIGHTS, N_BASE_OBS, OBS_LIMIT, TERMS, EnvConfig, VehicleBatch,
-                               check_action, check_seed)
+from tracked_env.batch import VehicleBatch
+from tracked_env.config import EnvConfig, check_action, check_seed
+from tracked_env.observation import N_BASE_OBS, OBS, OBS_LIMIT
 from tracked_env.params import VehicleParams
+from tracked_env.reward import DEFAULT_REWARD_WEIGHTS, TERMS
 
-__all__ = ["DEFAULT_REWARD_WEIGHTS", "N_BASE_OBS", "OBS_LIMIT", "TrackedVehicleEnv"]
+__all__ = ["DEFAULT_REWARD_WEIGHTS", "N_BASE_OBS", "OBS", "OBS_LIMIT", "TERMS", "TrackedVehicleEnv"]
 
 
 class TrackedVehicleEnv(gym.Env):

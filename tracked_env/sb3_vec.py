@@ -1,4 +1,4 @@
-"""``TrackedVecEnv``: the vehicle batch of ``tracked_env.vector`` as a Stable-Baselines3 ``VecEnv``.
+"""``TrackedVecEnv``: the vehicle batch of ``tracked_env.batch`` as a Stable-Baselines3 ``VecEnv``.
 
 SB3's conventions: ``step_wait`` returns (obs, rewards, dones, infos) with one info dict per sub-env; a
 finished sub-env is reset in the same step, its last observation in ``info["terminal_observation"]`` and
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from tracked_env.vector import _Batched
+from tracked_env.batch import _Batched
 
 
 class TrackedVecEnv(_Batched, VecEnv):
@@ -48,8 +48,7 @@ class TrackedVecEnv(_Batched, VecEnv):
         infos = []
         for e in range(self.n):
             infos.append({"reward_terms": {k: float(v[e]) for k, v in terms.items()},
-                          "diverged": bool(flags["diverged"][e]), "rollover": bool(flags["rollover"][e]),
-                          "off_map": bool(flags["off_map"][e]),
+                          **{k: bool(v[e]) for k, v in flags.items()},
                           "TimeLimit.truncated": bool(trunc[e] and not term[e])})
         if done.any():
             for e in np.flatnonzero(done):

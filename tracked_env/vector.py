@@ -6,8 +6,9 @@
     envs = gymnasium.make_vec("TrackedVehicle-v0", num_envs=64, vectorization_mode="vector_entry_point",
                               terrain="sandy_loam")
 
-``TrackedVecEnv`` is the same batch as a Stable-Baselines3 ``VecEnv`` (``terminal_observation`` and
-``TimeLimit.truncated`` in the infos; SB3's own autoreset in the step that ends an episode).
+``tracked_env.sb3_vec.TrackedVecEnv`` is the same batch as a Stable-Baselines3 ``VecEnv``
+(``terminal_observation`` and ``TimeLimit.truncated`` in the infos; SB3's own autoreset in the step that ends
+an episode).  What the two share is ``tracked_env.batch._Batched``.
 
 Both take the arguments of ``TrackedVehicleEnv`` plus ``num_envs``, ``n_terrains`` (terrain slots, default
 ``min(num_envs, 16)``) and ``episodes_per_terrain`` (episodes started on a slot before it is redrawn,
@@ -26,83 +27,14 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from tracked_env.batch import OBS_LIMIT, TERMS, EnvConfig, VehicleBatch, check_action, check_seed
+from tracked_env.batch import VehicleBatch, _Batched
+from tracked_env.reward import FLAGS, TERMS
 
 MODES = {**{m.value: m for m in AutoresetMode}, "next_step": AutoresetMode.NEXT_STEP,
          "same_step": AutoresetMode.SAME_STEP, "disabled": AutoresetMode.DISABLED}
-
-
-class _Batched:
-    """What the two vector envs share: the batch, one random generator per sub-env, reset and step."""
-
-    def _setup(self, owner: str, num_envs: int, n_terrains, episodes_per_terrain, max_episode_steps,
-               env_kwargs: dict) -> None:
-        self.cfg = EnvConfig(owner, **env_kwargs)
-        if max_episode_steps is not None:
-            from tracked_env.batch import check_int
-            self.cfg.max_steps = min(self.cfg.max_steps, check_int(owner, "max_episode_steps", max_episode_steps,
-                                                                   1, 10 ** 9))
-        self.batch = VehicleBatch(self.cfg, num_envs, n_terrains, episodes_per_terrain)
-        self.n = self.batch.n
-        self.single_obs_space = spaces.Box(-OBS_LIMIT, OBS_LIMIT, (self.cfg.n_obs,), dtype=np.float32)
-        self.single_act_space = spaces.Box(-1.0, 1.0, (8,), dtype=np.float32)
-        self.rngs: list[np.random.Generator] | None = None
-        self.seeds: list[int | None] = [None] * self.n
-
-    def _seed_list(self, seed) -> list:
-        if seed is None:
-            return [None] * self.n
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            check_seed(seed)
-            return [int(seed) + i for i in range(self.n)]
-        if not isinstance(seed, (list, tuple, np.ndarray)):
-            raise ValueError(f"reset seed = {seed!r} must be None, an integer >= 0 or a list of num_envs of them")
-        seeds = [check_seed(s, "reset seed[i]") for s in seed]
-        if len(seeds) != self.n:
-            raise ValueError(f"reset seed: a list of {len(seeds)} seeds for num_envs = {self.n}")
-        return seeds
-
-    def _reset_envs(self, idx: np.ndarray, seeds: list, options: dict | None) -> None:
-        if self.rngs is None:
-            self.rngs = [seeding.np_random(None)[0] for _ in range(self.n)]
-        for e in idx:
-            if seeds[e] is not None:
-                self.rngs[e], self.seeds[e] = seeding.np_random(int(seeds[e]))
-        self.batch.reset(idx, [self.rngs[e] for e in idx], options)
-
-    def _reset_finished(self, obs: np.ndarray, done: np.ndarray) -> None:
-        """Same-step autoreset: reset the sub-envs in ``done`` and put their first observations into ``obs``."""
-        idx = np.flatnonzero(done)
-        self.batch.reset(idx, [self.rngs[e] for e in idx], None)
-        fresh = self.batch.observe([self.rngs[e] if done[e] else None for e in range(self.n)])
-        obs[idx] = fresh[idx]
-
-    def _step_arrays(self, actions, autoreset: np.ndarray | None):
-        """Step every vehicle; the sub-envs flagged in ``autoreset`` are reset instead (NEXT_STEP)."""
-        if self.batch.sim is None or self.rngs is None:
-            raise RuntimeError(f"{self.cfg.owner}.step called before reset")
-        a = check_action(actions, self.n)
-        reward, term, trunc, terms, flags = self.batch.step(a)
-        # copies: the batch's arrays are overwritten by the next step
-        reward, term, trunc = reward.copy(), term.copy(), trunc.copy()
-        terms = {k: v.copy() for k, v in terms.items()}
-        flags = {k: v.copy() for k, v in flags.items()}
-        if autoreset is not None and autoreset.any():
-            idx = np.flatnonzero(autoreset)
-            self.batch.reset(idx, [self.rngs[e] for e in idx], None)
-            reward[idx] = 0.0
-            term[idx] = False
-            trunc[idx] = False
-            for v in terms.values():
-                v[idx] = 0.0
-            for v in flags.values():
-                v[idx] = False
-        return reward, term, trunc, terms, flags
 
 
 class TrackedVectorEnv(_Batched, gym.vector.VectorEnv):
@@ -174,7 +106,7 @@ class TrackedVectorEnv(_Batched, gym.vector.VectorEnv):
             info[k], info["_" + k] = v, every
         if terms is None:
             terms = {k: np.zeros(n) for k in TERMS}
-            flags = {"diverged": np.zeros(n, bool), "rollover": np.zeros(n, bool), "off_map": np.zeros(n, bool)}
+            flags = {k: np.zeros(n, bool) for k in FLAGS}
         rt = {}
         for k, v in terms.items():
             rt[k], rt["_" + k] = np.asarray(v, float).copy(), every
@@ -208,11 +140,3 @@ def _metrics_arrays(batch: VehicleBatch, done: np.ndarray) -> dict:
             arr[e] = m[k]
         out[k], out["_" + k] = arr, done.copy()
     return out
-
-
-def __getattr__(name: str):
-    # the SB3 adapter imports Stable-Baselines3 (and torch) only when asked for
-    if name == "TrackedVecEnv":
-        from tracked_env.sb3_vec import TrackedVecEnv
-        return TrackedVecEnv
-    raise AttributeError(name)

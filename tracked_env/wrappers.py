@@ -12,11 +12,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from tracked_env.batch import EpisodeAccumulator
+from tracked_env.comfort import EpisodeAccumulator
 
 
 class EpisodeMetrics(gym.Wrapper):
-    """Adds ``info["episode_metrics"]`` (see ``tracked_env.batch.EpisodeAccumulator``) when an episode ends.
+    """Adds ``info["episode_metrics"]`` (see ``tracked_env.comfort.EpisodeAccumulator``) when an episode ends.
     The vector envs of ``tracked_env.vector`` report the same metrics without a wrapper."""
 
     def __init__(self, env: gym.Env):

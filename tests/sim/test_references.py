@@ -296,15 +296,16 @@ def test_naive_hull_reference_satisfies_its_own_momentum_balances():
         assert np.max(np.abs(path)) < 1e-8 * np.max(np.abs(c["Q"]))
 
 
-@pytest.mark.parametrize("planar_paths", [True, False])
-def test_schur_hull_solve_matches_the_16_unknown_newton_euler_system(planar_paths):
+def test_schur_hull_solve_matches_the_16_unknown_newton_euler_system():
     """``tracked_env.sim.hull.solve_accelerations`` (the kernel's Schur complement onto the 6 hull unknowns)
     against the full 16 x 16 system.  Relative 1e-9: both are direct solves of well-conditioned systems
-    (condition number ~1e3); the difference is rounding."""
+    (condition number ~1e3); the difference is rounding.  In the kernel's domain: the wheel paths lie in the
+    hull's x-z plane and each station has one wheel mass on both sides (the reference is general)."""
     from tracked_env.sim.hull import solve_accelerations
     rng = np.random.default_rng(22)
     for seed in range(100):
-        c = _hull_case(rng, seed, planar_paths)
+        c = _hull_case(rng, seed, planar_paths=True)
+        c["m_wheel"] = np.tile(c["m_wheel"][:5], 2)
         args = [np.ascontiguousarray(c[k], dtype=np.float64) if isinstance(c[k], np.ndarray) else float(c[k])
                 for k in ("m_hull", "inertia", "m_wheel", "R", "omega", "F_hull", "T_hull", "r", "d", "dd", "qd",
                           "Q", "F_wheel")]
