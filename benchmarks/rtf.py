@@ -18,7 +18,7 @@ import time
 _CHILD = r"""
 import time
 t0 = time.perf_counter()
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 from terrains import Terrain
 sim = Simulator(Terrain.flat("sandy_loam", length_m=20, width_m=6))
 sim.place(x=5.0)
@@ -36,7 +36,7 @@ def startup(cache_dir: str) -> float:
 def rtf(soil: str, seconds: float, speed: float = 5.0) -> dict:
     import numba
     numba.set_num_threads(1)
-    from tracked_env.sim import Simulator
+    from tracked_env.sim.simulator import Simulator
     from terrains import Terrain
     sim = Simulator(Terrain.flat(soil, length_m=speed * seconds + 30.0, width_m=6.0))
     sim.place(x=5.0, speed=speed)

@@ -18,7 +18,7 @@ import numpy as np
 def main() -> None:
     import terrains
     from terrains import PRESETS, make
-    from tracked_env.sim import Simulator
+    from tracked_env.sim.simulator import Simulator
     from tracked_env.sim.driver import PathFollower
 
     rows = []

@@ -97,7 +97,7 @@ def simulator_digest(preset: str) -> str:
     eighths of each vehicle's force limit (some beyond it): exact in newtons and as fractions of the limit."""
     from terrains import make
     from tracked_env.params import VehicleParams
-    from tracked_env.sim import Simulator
+    from tracked_env.sim.simulator import Simulator
 
     terrain = make(preset, np.random.default_rng(21))
     vps = [VehicleParams(), VehicleParams().replace(actuator_force_max=3000.0),

@@ -5,7 +5,7 @@ The cycle check is static: every module of ``tracked_env``, ``terrains`` and ``a
 bodies; not function bodies) are resolved to project modules.  ``import a.b.c`` depends on ``a``, ``a.b``
 and ``a.b.c``; ``from a.b import c`` on ``a``, ``a.b`` and, if ``c`` is a module, ``a.b.c``.  A package an
 importing module lives in is initialised before it anyway, so an import of it counts only when it takes a
-name from its ``__init__`` (``from tracked_env.sim import Simulator`` inside ``tracked_env/sim/``).
+name from its ``__init__`` (``from tracked_env.sim.simulator import Simulator`` inside ``tracked_env/sim/``).
 """
 from __future__ import annotations
 

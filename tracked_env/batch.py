@@ -32,7 +32,8 @@ from tracked_env.config import EnvConfig, check_action, check_int, check_seed
 from tracked_env.observation import (OBS_LIMIT, PREVIEW_FIELD, base_observation, finite_clipped32, obs_layout,
                                      preview_batch)
 from tracked_env.reward import F_DIVERGED, FLAGS, TERMS, reward_terms
-from tracked_env.sim import Simulator, TerrainBank
+from tracked_env.sim.simulator import Simulator, TerrainBank
+from tracked_env.params import PA
 from tracked_env.sim import layout as L
 from tracked_env.sim.driver import pursuit_batch
 
@@ -60,14 +61,12 @@ class VehicleBatch:
         self.uses = np.zeros(self.n_slots, dtype=np.int64)
         self.draws = 0                                     # terrains generated so far
         self.cmd = np.zeros((self.n, L.N_CMD))
-        self.cmd[:, L.C_SPEED] = cfg.target_speed
+        self.cmd[:, L.CM.speed] = cfg.target_speed
         self.last_action = np.zeros((self.n, 8))
         self.steps = np.zeros(self.n, dtype=np.int64)
         self.path_index = np.zeros(self.n, dtype=np.int64)
         self.acc = EpisodeAccumulator(self.n, cfg.control_dt)
         vp = cfg.vehicle
-        self._fmax = vp.actuator_force_max
-        self._fmax_e = np.full(self.n, vp.actuator_force_max)   # per vehicle: the observation's scale
         self._ground_z = np.full(self.n, vp.ground_z)
         self._x_first = np.full(self.n, vp.road_wheel_x[0])
         self._gauge = np.full(self.n, vp.track_gauge)
@@ -102,7 +101,6 @@ class VehicleBatch:
             bank = TerrainBank(self.n_slots, terrain.shape, max(8, terrain.soil_table.shape[0]))
             bank.load(k, terrain)
             self.sim = Simulator(bank, self.cfg.vehicle, n_envs=self.n, dt=self.cfg.sim_dt)
-            self.sim.cmd = self.cmd                      # the batch writes the commands the kernel reads
         else:
             self.sim.load_terrain(k, terrain)
         self.uses[k] = 0
@@ -227,7 +225,7 @@ class VehicleBatch:
             self.sim.place(e, x=x, y=y, yaw=yaw, speed=self.cfg.target_speed)
         idx = np.array(envs, dtype=np.int64)
         self.cmd[idx] = 0.0
-        self.cmd[idx, L.C_SPEED] = self.cfg.target_speed
+        self.cmd[idx, L.CM.speed] = self.cfg.target_speed
         self.last_action[idx] = 0.0
         self.steps[idx] = 0
         self.path_index[idx] = 0
@@ -235,9 +233,9 @@ class VehicleBatch:
         self._steer(idx)
         n_settle = int(round(SETTLE_S / self.cfg.sim_dt))
         if len(envs) == self.n:
-            self.sim.step(None, n_settle)
+            self.sim.step(self.cmd, n_settle)
         else:
-            self.sim.step(None, n_settle, envs=idx)
+            self.sim.step(self.cmd, n_settle, envs=idx)
 
     # step ---------------------------------------------------------------------------------------------
     def _steer(self, idx: np.ndarray | None = None) -> None:
@@ -253,15 +251,15 @@ class VehicleBatch:
         Returns reward (n,), terminated (n,), truncated (n,), terms {name: (n,)}, flags {name: (n,) bool}
         (arrays owned by the batch: valid until the next step)."""
         cfg, s = self.cfg, self.sim
-        self.cmd[:, L.C_ACT:L.C_ACT + 8] = actions * self._fmax
+        self.cmd[:, L.CMD['act']] = actions          # fractions of each vehicle's limit: the kernel scales
         self._steer()
-        s.step(None, cfg.n_sub)
+        s.step(self.cmd, cfg.n_sub)
         out = s.out
         reward_terms(out, actions, self._w, cfg.tilt_limit, cfg.max_steps, self.steps, self._terms, self._reward,
                      self._term, self._trunc, self._flags)
         self.last_action[...] = actions
-        self.acc.add(out[:, L.O_ISO_MS:L.O_ISO_MS + 6], out[:, L.O_ISO_Q4:L.O_ISO_Q4 + 6], out[:, L.O_EULER],
-                     out[:, L.O_EULER + 1], out[:, L.O_ACT_E], self._flags[F_DIVERGED])
+        self.acc.add(out[:, L.OT.iso_ms:L.OT.iso_ms + 6], out[:, L.OT.iso_q4:L.OT.iso_q4 + 6], out[:, L.OT.euler],
+                     out[:, L.OT.euler + 1], out[:, L.OT.act_energy], self._flags[F_DIVERGED])
         terms = {k: self._terms[:, j] for j, k in enumerate(TERMS)}
         flags = {k: self._flags[j] for j, k in enumerate(FLAGS)}
         return self._reward, self._term, self._trunc, terms, flags
@@ -273,7 +271,7 @@ class VehicleBatch:
         cfg, s = self.cfg, self.sim
         st, out = s.state, s.out
         o = self._obs
-        base_observation(st, out, self._fmax_e, o)
+        base_observation(st, out, s.params[:, PA.f_act_max], o)    # each vehicle's own actuator limit
         lay = self._layout
         if cfg.preview:
             b = s.bank
@@ -294,11 +292,11 @@ class VehicleBatch:
         """Per-vehicle step quantities as arrays (the single env takes row 0)."""
         out, st = self.sim.out, self.sim.state
         return {
-            "iso_ms": out[:, L.O_ISO_MS:L.O_ISO_MS + 6].copy(),
-            "iso_q4": out[:, L.O_ISO_Q4:L.O_ISO_Q4 + 6].copy(),
-            "roll": out[:, L.O_EULER].copy(), "pitch": out[:, L.O_EULER + 1].copy(),
-            "actuator_energy": out[:, L.O_ACT_E].copy(), "stop_impulse": out[:, L.O_STOP_I].copy(),
-            "forward_speed": out[:, L.O_FWD].copy(), "x": st[:, L.S_POS].copy(), "y": st[:, L.S_POS + 1].copy(),
+            "iso_ms": out[:, L.OT.iso_ms:L.OT.iso_ms + 6].copy(),
+            "iso_q4": out[:, L.OT.iso_q4:L.OT.iso_q4 + 6].copy(),
+            "roll": out[:, L.OT.euler].copy(), "pitch": out[:, L.OT.euler + 1].copy(),
+            "actuator_energy": out[:, L.OT.act_energy].copy(), "stop_impulse": out[:, L.OT.stop_impulse].copy(),
+            "forward_speed": out[:, L.OT.forward_speed].copy(), "x": st[:, L.ST.pos].copy(), "y": st[:, L.ST.pos + 1].copy(),
         }
 
 

@@ -307,3 +307,18 @@ class EpisodeAccumulator:
         out["steps"] = k
         out["seconds"] = k * self.dt
         return out
+
+
+N_BIQUAD_SECTIONS = 4     # per axis in the kernel's packed block (padded with pass-through sections)
+
+
+def iso_sos_block(dt: float) -> np.ndarray:
+    """ISO 2631-1 filters of the six seat axes (x, y: Wd; z: Wk; roll, pitch, yaw: We) at rate 1/dt, padded
+    with pass-through sections to (6, 4, 6): the kernel's packed ``params['iso_sos']``."""
+    blk = np.zeros((len(AXES), N_BIQUAD_SECTIONS, 6))
+    blk[:, :, 0] = 1.0
+    blk[:, :, 3] = 1.0
+    for a, ax in enumerate(AXES):
+        c = sos(AXIS_WEIGHTING[ax], 1.0 / dt)
+        blk[a, :c.shape[0]] = c
+    return blk

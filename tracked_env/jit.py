@@ -51,9 +51,14 @@ class _UserWideLocator(_DepsStampMixin, caching.UserWideCacheLocator):
 if _UserDirLocator not in caching.CacheImpl._locator_classes:
     caching.CacheImpl._locator_classes[0:0] = [_UserDirLocator, _InTreeLocator, _UserWideLocator]
 
-njit = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True)
-njit_parallel = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, parallel=True)
+# The kernels allocate nothing (every buffer comes from the Python owner), so they run without numba's
+# reference-counting runtime (``_nrt=False``): with it, every call of a helper that takes an array argument
+# inside a hot loop costs an atomic incref/decref pair (measured: 11 ns instead of 2 ns per call), which made
+# the substep composed of phase kernels 10-25 % slower than one monolithic function.  A kernel that tries to
+# allocate (np.empty, .copy()) fails to compile with this option: allocate in Python and pass the buffer.
+_OPTS = dict(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, _nrt=False)
+njit = numba.njit(**_OPTS)
+njit_parallel = numba.njit(parallel=True, **_OPTS)
 
-# small helpers called per contact node: inlined at numba IR level (measured: 8.3 vs 9.5 us per substep on
-# sandy loam, for 17.5 s instead of 14 s of first compilation; the cache makes later starts 0.4 s)
-njit_inline = numba.njit(cache=CACHE, fastmath=False, error_model="numpy", nogil=True, inline="always")
+# small helpers called per contact node and the phases of the substep: inlined at numba IR level
+njit_inline = numba.njit(inline="always", **_OPTS)

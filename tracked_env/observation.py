@@ -107,8 +107,8 @@ _STROKE_RATE_SCALE = OBS_SCALE["stroke_rate"]
 # the quantities observed unscaled (divided by nothing), and the sizes the kernel's loops assume
 assert OBS_SCALE["hull_vz"] == OBS_SCALE["roll_rate"] == OBS_SCALE["pitch_rate"] == 1.0
 assert OBS_SCALE["pitch"] == _ANGLE_SCALE
-assert OBS["stroke_rate"].stop - _STROKE_RATE == _N_STROKE == L.O["stroke"].stop - L.O_STROKE
-assert _N_ACT == L.S["act_force"].stop - L.S_ACT and _N_SEAT == L.O["seat_acc"].stop - L.O_SEAT
+assert OBS["stroke_rate"].stop - _STROKE_RATE == _N_STROKE == L.OUT["stroke"].stop - L.OT.stroke
+assert _N_ACT == L.STATE["act_force"].stop - L.ST.act_force and _N_SEAT == L.OUT["seat_acc"].stop - L.OT.seat_acc
 
 
 @njit
@@ -116,19 +116,19 @@ def base_observation(state, out, fmax, o):
     """The base columns (``OBS``) of the observation ``o`` (n, >= N_BASE_OBS) of every vehicle from its
     state (n, N_STATE) and outputs (n, N_OUT); ``fmax`` (n,) each vehicle's actuator force limit [N]."""
     for e in range(state.shape[0]):
-        o[e, _VZ] = state[e, L.S_VEL + 2]
-        o[e, _ROLL] = out[e, L.O_EULER] / _ANGLE_SCALE
-        o[e, _PITCH] = out[e, L.O_EULER + 1] / _ANGLE_SCALE
-        o[e, _ROLL_RATE] = state[e, L.S_OMEGA]
-        o[e, _PITCH_RATE] = state[e, L.S_OMEGA + 1]
+        o[e, _VZ] = state[e, L.ST.vel + 2]
+        o[e, _ROLL] = out[e, L.OT.euler] / _ANGLE_SCALE
+        o[e, _PITCH] = out[e, L.OT.euler + 1] / _ANGLE_SCALE
+        o[e, _ROLL_RATE] = state[e, L.ST.omega]
+        o[e, _PITCH_RATE] = state[e, L.ST.omega + 1]
         for j in range(_N_SEAT):
-            o[e, _SEAT + j] = out[e, L.O_SEAT + j] / _SEAT_SCALE
-        o[e, _FWD] = out[e, L.O_FWD] / _FWD_SCALE
+            o[e, _SEAT + j] = out[e, L.OT.seat_acc + j] / _SEAT_SCALE
+        o[e, _FWD] = out[e, L.OT.forward_speed] / _FWD_SCALE
         for j in range(_N_STROKE):
-            o[e, _STROKE + j] = out[e, L.O_STROKE + j] / _STROKE_SCALE
-            o[e, _STROKE_RATE + j] = out[e, L.O_STROKE_RATE + j] / _STROKE_RATE_SCALE
+            o[e, _STROKE + j] = out[e, L.OT.stroke + j] / _STROKE_SCALE
+            o[e, _STROKE_RATE + j] = out[e, L.OT.stroke_rate + j] / _STROKE_RATE_SCALE
         for j in range(_N_ACT):
-            o[e, _ACT + j] = state[e, L.S_ACT + j] / fmax[e]
+            o[e, _ACT + j] = state[e, L.ST.act_force + j] / fmax[e]
 
 
 @njit
@@ -153,17 +153,17 @@ def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, 
     map.  ``result`` (n, 2 n_points)."""
     for e in range(state.shape[0]):
         k = slot[e]
-        yaw = out[e, L.O_EULER + 2]
+        yaw = out[e, L.OT.euler + 2]
         cx = math.cos(yaw)
         sy = math.sin(yaw)
         g = 0.5 * gauge[e]
-        zg = state[e, L.S_POS + 2] + ground_z[e]
+        zg = state[e, L.ST.pos + 2] + ground_z[e]
         for side in range(2):
             off = g if side == 0 else -g
             for i in range(n_points):
                 d = x_first[e] + (i + 1) * step_m
-                px = state[e, L.S_POS] + d * cx - off * sy
-                py = state[e, L.S_POS + 1] + d * sy + off * cx
+                px = state[e, L.ST.pos] + d * cx - off * sy
+                py = state[e, L.ST.pos + 1] + d * sy + off * cx
                 ii, jj, tx, ty = grid_cell(gv[k], px, py)
                 v = 0.0
                 if ii >= 0:

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from tracked_env.sim.layout import N_ARMS, N_AXES, N_BIQUAD, N_SIDES, N_WHEELS, Layout
+
 G = 9.81  # standard gravity [m/s^2]
 
 
@@ -135,21 +137,33 @@ class SoilParams:
 
 
 # soil table columns (packed per soil) ------------------------------------------------------------------
-SOIL_N, SOIL_KC, SOIL_KPHI, SOIL_C, SOIL_TANPHI, SOIL_K, SOIL_KU, SOIL_DAMP, SOIL_RIGID = range(9)
-N_SOIL_COLS = 9
+SOIL = Layout("soil", [
+    ("n", 1, "-", "Bekker exponent"),
+    ("k_c", 1, "N/m^(n+1)", "Bekker cohesive modulus"),
+    ("k_phi", 1, "N/m^(n+2)", "Bekker frictional modulus"),
+    ("c", 1, "Pa", "cohesion"),
+    ("tan_phi", 1, "-", "tangent of the internal friction angle"),
+    ("K", 1, "m", "Janosi-Hanamoto shear deformation modulus"),
+    ("k_u", 1, "Pa/m", "unload/reload line stiffness"),
+    ("damping", 1, "Pa s/m", "soil damping"),
+    ("rigid", 1, "-", "1.0 for a rigid surface (penalty contact)"),
+])
+SC = SOIL.at
+N_SOIL_COLS = SOIL.size
 
 
 def pack_soil(s: SoilParams) -> np.ndarray:
-    """One row of the soil table the kernels read."""
-    return np.array([s.n, s.k_c, s.k_phi, s.c, math.tan(s.phi), s.K, s.k_unload, s.damping,
-                     1.0 if s.rigid else 0.0], dtype=np.float64)
+    """One row of the soil table the kernels read (layout ``SOIL``)."""
+    row = np.zeros(SOIL.size)
+    for name, v in (("n", s.n), ("k_c", s.k_c), ("k_phi", s.k_phi), ("c", s.c), ("tan_phi", math.tan(s.phi)),
+                    ("K", s.K), ("k_u", s.k_unload), ("damping", s.damping), ("rigid", 1.0 if s.rigid else 0.0)):
+        row[SOIL.slices[name]] = v
+    return row
 
 
 # ---------------------------------------------------------------------------------------------------
 # Vehicle
 # ---------------------------------------------------------------------------------------------------
-N_ARMS = 4  # torsion-bar stations per side
-N_SIDES = 2
 
 
 @dataclass(frozen=True)
@@ -299,27 +313,55 @@ class VehicleParams:
 # ---------------------------------------------------------------------------------------------------
 # packing: one float64 vector per vehicle; names -> offsets
 # ---------------------------------------------------------------------------------------------------
-_P_FIELDS = [
-    # name, size
-    ("m_hull", 1), ("inertia", 3), ("m_wheel", 5), ("b", 1), ("gauge", 1),
-    ("wheel_static", 10),    # x,z of the 5 wheel centres (hull frame, per side identical)
-    ("wheel_r", 5), ("pivot", 8),  # pivot x,z of the 4 arms
-    ("arm_len", 1), ("arm_angle0", 1), ("k_tor", 4), ("tau_pre", 4), ("bump", 1), ("rebound", 1),
-    ("k_stop", 1), ("e_stop", 1), ("c_stop", 1), ("damper_on", 4), ("dv", 7), ("dfb", 7), ("dfr", 7),
-    ("tens_dir", 2), ("k_tens", 1), ("tens_pre", 1), ("c_tens", 1), ("tens_travel", 1),
-    ("sprocket", 3),         # x, z, r
-    ("j_belt", 1), ("k_track", 1), ("track_free_len", 1), ("c_track", 1),
-    ("f_act_max", 1), ("act_tau", 1),
-    ("tq_max", 1), ("kp", 1), ("ki", 1), ("eng_w", 5), ("eng_t", 5), ("gear", 5), ("eta", 1),
-    ("seat", 3), ("ground_z", 1), ("drag", 1),
-    ("iso_sos", 144),        # ISO 2631-1 biquads [axis 6, section 4, b0 b1 b2 1 a1 a2] at the sim rate
-]
-P_OFF: dict[str, int] = {}
-_o = 0
-for _name, _size in _P_FIELDS:
-    P_OFF[_name] = _o
-    _o += _size
-N_PARAMS = _o
+PARAMS = Layout("params", [
+    ("m_hull", 1, "kg", "sprung mass: total less the wheels"),
+    ("inertia", 3, "kg m^2", "principal hull inertias (roll, pitch, yaw) of a box times inertia_scale"),
+    ("m_wheel", N_WHEELS, "kg", "road wheel masses, front to rear (rear: the tensioner wheel)"),
+    ("b", 1, "m", "track width"),
+    ("gauge", 1, "m", "track gauge (centre to centre)"),
+    ("wheel_static", 2 * N_WHEELS, "m", "static wheel centres (x, z) [wheel, 2], hull frame"),
+    ("wheel_r", N_WHEELS, "m", "wheel radii"),
+    ("pivot", 2 * N_ARMS, "m", "torsion-arm pivots (x, z) [station, 2], hull frame"),
+    ("arm_len", 1, "m", "torsion-arm length"),
+    ("arm_angle0", 1, "rad", "static arm angle below the rearward horizontal"),
+    ("k_tor", N_ARMS, "N m/rad", "torsion-bar rates"),
+    ("tau_pre", N_ARMS, "N m", "torsion-bar preloads at the static angle"),
+    ("bump", 1, "m", "bump travel to the stop"),
+    ("rebound", 1, "m", "rebound travel to the stop"),
+    ("k_stop", 1, "N/m", "stop stiffness"),
+    ("e_stop", 1, "m", "stop progression reference compression"),
+    ("c_stop", 1, "N s/m", "stop damping"),
+    ("damper_on", N_ARMS, "-", "1.0 at stations with a damper"),
+    ("dv", 7, "m/s", "damper table: stroke speeds"),
+    ("dfb", 7, "N", "damper table: bump forces"),
+    ("dfr", 7, "N", "damper table: rebound forces"),
+    ("tens_dir", 2, "-", "tensioner travel direction (x, z), hull frame"),
+    ("k_tens", 1, "N/m", "tensioner spring rate"),
+    ("tens_pre", 1, "N", "tensioner preload balancing the static track tension"),
+    ("c_tens", 1, "N s/m", "tensioner damping"),
+    ("tens_travel", 1, "m", "tensioner travel to either stop"),
+    ("sprocket", 3, "m", "sprocket centre x, z and radius"),
+    ("j_belt", 1, "kg m^2", "belt + sprocket + wheel spin inertia at the sprocket"),
+    ("k_track", 1, "N/m", "track loop stiffness"),
+    ("track_free_len", 1, "m", "unstretched loop length"),
+    ("c_track", 1, "N m s/rad", "track internal (rolling) damping at the sprocket"),
+    ("f_act_max", 1, "N", "actuator force limit (a command of 1 is this force)"),
+    ("act_tau", 1, "s", "actuator first-order lag time constant"),
+    ("tq_max", 1, "N m", "sprocket torque limit (drive and brake)"),
+    ("kp", 1, "N m s/rad", "speed driver proportional gain"),
+    ("ki", 1, "N m/rad", "speed driver integral gain"),
+    ("eng_w", 5, "rad/s", "engine map: speeds"),
+    ("eng_t", 5, "N m", "engine map: full-load torques"),
+    ("gear", 5, "-", "gear ratios engine : sprocket"),
+    ("eta", 1, "-", "drivetrain efficiency"),
+    ("seat", 3, "m", "seat point, hull frame"),
+    ("ground_z", 1, "m", "hull-frame z of the static track line"),
+    ("drag", 1, "kg/m", "1/2 rho C_d A"),
+    ("iso_sos", N_AXES * N_BIQUAD * 6, "-", "ISO 2631-1 biquads [axis, section, (b0 b1 b2 1 a1 a2)] at the sim rate"),
+])
+PA = PARAMS.at
+PN = PARAMS.n
+N_PARAMS = PARAMS.size
 
 
 def wheel_geometry(vp: VehicleParams) -> dict[str, np.ndarray]:
@@ -358,27 +400,17 @@ def tensioner_static_force(vp: VehicleParams) -> float:
     return float(-pull @ g["tensioner_dir"])
 
 
-def iso_sos_block(dt: float) -> np.ndarray:
-    """ISO 2631-1 filters of the six seat axes (x, y: Wd; z: Wk; roll, pitch, yaw: We) at rate 1/dt, padded
-    with pass-through sections to (6, 4, 6)."""
-    from tracked_env.comfort import AXES, AXIS_WEIGHTING, sos
-    blk = np.zeros((6, 4, 6))
-    blk[:, :, 0] = 1.0
-    blk[:, :, 3] = 1.0
-    for a, ax in enumerate(AXES):
-        c = sos(AXIS_WEIGHTING[ax], 1.0 / dt)
-        blk[a, :c.shape[0]] = c
-    return blk
-
-
 def pack_vehicle(vp: VehicleParams, dt: float = 1e-3) -> np.ndarray:
-    """The flat float64 parameter vector the kernels read (layout ``P_OFF``) for the simulator step dt."""
+    """The flat float64 parameter vector the kernels read (layout ``PARAMS``) for the simulator step dt."""
     p = np.zeros(N_PARAMS)
     g = wheel_geometry(vp)
 
     def put(name: str, values: Any) -> None:
         v = np.atleast_1d(np.asarray(values, dtype=np.float64)).ravel()
-        p[P_OFF[name]:P_OFF[name] + v.size] = v
+        sl = PARAMS[name]
+        if v.size != sl.stop - sl.start:
+            raise ValueError(f"pack_vehicle: {name} has {v.size} values, the layout {sl.stop - sl.start}")
+        p[sl] = v
 
     m_hull = vp.mass_total - vp.unsprung_mass
     a, w, h = vp.hull_box
@@ -430,5 +462,6 @@ def pack_vehicle(vp: VehicleParams, dt: float = 1e-3) -> np.ndarray:
     put("seat", vp.seat_position)
     put("ground_z", vp.ground_z)
     put("drag", 0.5 * vp.air_density * vp.drag_area)
+    from tracked_env.comfort import iso_sos_block    # the ISO filter design (loads numba: not at import)
     put("iso_sos", iso_sos_block(dt))
     return p

@@ -61,8 +61,8 @@ def frame(sim, terrain, vp: VehicleParams, env: int = 0) -> np.ndarray:
     img[:] = SKY
     st, out = sim.state[env], sim.out[env]
     stt = sim.state_of(env)
-    x, y, z = st[L.S_POS:L.S_POS + 3]
-    roll, pitch, yaw = out[L.O_EULER:L.O_EULER + 3]
+    x, y, z = st[L.ST.pos:L.ST.pos + 3]
+    roll, pitch, yaw = out[L.OT.euler:L.OT.euler + 3]
     cy_, sy_ = math.cos(yaw), math.sin(yaw)
     g = 0.5 * vp.track_gauge
     xmin, xmax, ymin, ymax = terrain.bounds
@@ -99,7 +99,7 @@ def frame(sim, terrain, vp: VehicleParams, env: int = 0) -> np.ndarray:
     geom = wheel_geometry(vp)
     centres = []
     for w in range(5):
-        q = st[L.S_Q + w]
+        q = st[L.ST.q + w]
         if w < 4:
             px, pz = geom["pivots"][w]
             cxh, czh = px - vp.arm_length * math.cos(q), pz - vp.arm_length * math.sin(q)

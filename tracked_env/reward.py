@@ -35,11 +35,11 @@ FLAGS = ("diverged", "rollover", "off_map")
 F_DIVERGED, F_ROLLOVER, F_OFF_MAP = range(len(FLAGS))
 
 # seat axes of the ISO outputs (x, y, z, roll, pitch, yaw)
-_MS_X = L.O_ISO_MS
-_MS_Y = L.O_ISO_MS + 1
-_MS_Z = L.O_ISO_MS + 2
-_MS_ROLL = L.O_ISO_MS + 3
-_MS_PITCH = L.O_ISO_MS + 4
+_MS_X = L.OT.iso_ms
+_MS_Y = L.OT.iso_ms + 1
+_MS_Z = L.OT.iso_ms + 2
+_MS_ROLL = L.OT.iso_ms + 3
+_MS_PITCH = L.OT.iso_ms + 4
 
 
 @njit
@@ -53,8 +53,8 @@ def reward_terms(out, act, w, tilt, max_steps, steps, terms, reward, term, trunc
         ms0 = out[e, _MS_X]
         ms1 = out[e, _MS_Y]
         ms2 = out[e, _MS_Z]
-        roll = out[e, L.O_EULER]
-        pitch = out[e, L.O_EULER + 1]
+        roll = out[e, L.OT.euler]
+        pitch = out[e, L.OT.euler + 1]
         eff = 0.0
         for j in range(act.shape[1]):
             eff += act[e, j] * act[e, j]
@@ -66,8 +66,8 @@ def reward_terms(out, act, w, tilt, max_steps, steps, terms, reward, term, trunc
         terms[e, R_ROLL_ANGLE] = -w[R_ROLL_ANGLE] * roll * roll
         terms[e, R_PITCH_ANGLE] = -w[R_PITCH_ANGLE] * pitch * pitch
         terms[e, R_EFFORT] = -w[R_EFFORT] * eff
-        terms[e, R_BUMP_STOP] = -w[R_BUMP_STOP] * out[e, L.O_STOP_I] / 1000.0
-        status = int(out[e, L.O_STATUS])
+        terms[e, R_BUMP_STOP] = -w[R_BUMP_STOP] * out[e, L.OT.stop_impulse] / 1000.0
+        status = int(out[e, L.OT.status])
         div = (status & L.STATUS_DIVERGED) != 0
         for j in range(N_TERMS):
             if not math.isfinite(terms[e, j]):

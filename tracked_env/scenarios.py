@@ -13,7 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from tracked_env.params import G, SoilParams, VehicleParams
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 from tracked_env.sim import layout as L
 from terrains.soils import get_soil
 from terrains.terrain import Terrain
@@ -55,21 +55,21 @@ def static_settle(soil: "str | SoilParams", vehicle: VehicleParams | None = None
     loads = np.zeros(10)
     for _ in range(n_avg):
         sim.step(n_substeps=1)
-        acc["fz"] += sim.out[0, L.O_GF + 2]
-        acc["sink"] += sim.out[0, L.O_SINK:L.O_SINK + 2].mean()
-        acc["clen"] += sim.out[0, L.O_CLEN:L.O_CLEN + 2].mean()
-        loads += sim.out[0, L.O_WLOAD:L.O_WLOAD + 10]
+        acc["fz"] += sim.out[0, L.OT.ground_force + 2]
+        acc["sink"] += sim.out[0, L.OT.sinkage_mean:L.OT.sinkage_mean + 2].mean()
+        acc["clen"] += sim.out[0, L.OT.contact_length:L.OT.contact_length + 2].mean()
+        loads += sim.out[0, L.OT.wheel_load:L.OT.wheel_load + 10]
     st = sim.status()
     return {
         "sinkage_m": acc["sink"] / n_avg,
-        "sinkage_max_m": float(sim.out[0, L.O_SINKMAX:L.O_SINKMAX + 2].max()),
+        "sinkage_max_m": float(sim.out[0, L.OT.sinkage_max:L.OT.sinkage_max + 2].max()),
         "total_vertical_force_n": acc["fz"] / n_avg,
         "weight_n": vp.mass_total * G,
         "contact_length_m": vp.contact_length,
         "contact_length_sim_m": acc["clen"] / n_avg,
         "track_width_m": vp.track_width,
         "wheel_loads_n": (loads / n_avg).tolist(),
-        "pitch_rad": float(sim.out[0, L.O_EULER + 1]),
+        "pitch_rad": float(sim.out[0, L.OT.euler + 1]),
         "diverged": st["diverged"],
     }
 
@@ -104,8 +104,8 @@ def traction_vs_slip(soil: "str | SoilParams", slips: Sequence[float] = (0.05, 0
         ft = fp = 0.0
         for _ in range(n_avg):
             sim.step(n_substeps=1)
-            ft += sim.out[0, L.O_THRUST:L.O_THRUST + 2].sum()
-            fp -= sim.out[0, L.O_HOLDF]
+            ft += sim.out[0, L.OT.thrust:L.OT.thrust + 2].sum()
+            fp -= sim.out[0, L.OT.hold_force]
         if sim.status()["diverged"]:
             diverged = True
             ft = fp = math.nan
@@ -133,12 +133,12 @@ def towed_resistance(soil: "str | SoilParams", vehicle: VehicleParams | None = N
     fr = fc = 0.0
     for _ in range(n_avg):
         sim.step(n_substeps=1)
-        fr += sim.out[0, L.O_HOLDF]
-        fc += sim.out[0, L.O_NDRAG:L.O_NDRAG + 2].sum()
+        fr += sim.out[0, L.OT.hold_force]
+        fc += sim.out[0, L.OT.normal_drag:L.OT.normal_drag + 2].sum()
     # rut depth left in the track centre lines: mean over the steady part of the run (from 2 m after the start
     # to 2 m behind the last road wheel's final position)
     y_track = 0.5 * vp.track_gauge
-    x_last = float(sim.state[0, L.S_POS]) + vp.rear_wheel_x - 2.0
+    x_last = float(sim.state[0, L.ST.pos]) + vp.rear_wheel_x - 2.0
     xs = np.arange(3.0 + 2.0, max(x_last, 5.1), 0.1)
     rut = float(np.mean([0.5 * (terrain.rut_at(x, y_track) + terrain.rut_at(x, -y_track)) for x in xs]))
     if sim.status()["diverged"]:
@@ -162,17 +162,17 @@ def obstacle_course(speed_mps: float = 3.0, vehicle: VehicleParams | None = None
     x_end = terrain.bounds[1] - 6.0
     k = max(1, int(round(sample_dt / dt)))
     t, pitch, speed, heave, x = [], [], [], [], []
-    z0 = sim.state[0, L.S_POS + 2]
+    z0 = sim.state[0, L.ST.pos + 2]
     t_max = (x_end - 3.0) / speed_mps * 1.5
-    while sim.state[0, L.S_TIME] < t_max and sim.state[0, L.S_POS] < x_end:
+    while sim.state[0, L.ST.time] < t_max and sim.state[0, L.ST.pos] < x_end:
         sim.step(n_substeps=k)
         if sim.status()["diverged"]:
             break
-        t.append(float(sim.state[0, L.S_TIME]))
-        pitch.append(float(sim.out[0, L.O_EULER + 1]))
-        speed.append(float(sim.out[0, L.O_FWD]))
-        heave.append(float(sim.state[0, L.S_POS + 2] - z0))
-        x.append(float(sim.state[0, L.S_POS]))
+        t.append(float(sim.state[0, L.ST.time]))
+        pitch.append(float(sim.out[0, L.OT.euler + 1]))
+        speed.append(float(sim.out[0, L.OT.forward_speed]))
+        heave.append(float(sim.state[0, L.ST.pos + 2] - z0))
+        x.append(float(sim.state[0, L.ST.pos]))
     return {"time_s": t, "pitch_rad": pitch, "speed_mps": speed, "heave_m": heave, "x_m": x,
             "obstacle_x_m": [8.0 + 8.0 * i for i in range(n_obstacles)], "diverged": sim.status()["diverged"]}
 

@@ -57,7 +57,7 @@ def test_streaming_equals_offline():
 
 
 def test_kernel_filters_equal_offline_weighting_of_the_seat_signal():
-    from tracked_env.sim import Simulator
+    from tracked_env.sim.simulator import Simulator
     from tracked_env.sim import layout as L
     import terrains
     t = terrains.make("rigid_rough", np.random.default_rng(0), length_m=60.0)
@@ -67,8 +67,8 @@ def test_kernel_filters_equal_offline_weighting_of_the_seat_signal():
     raw, filt = [], []
     for _ in range(3000):
         sim.step(n_substeps=1)
-        raw.append(sim.out[0, L.O_SEAT + 2])
-        filt.append(sim.out[0, L.O_ISO_AW + 2])
+        raw.append(sim.out[0, L.OT.seat_acc + 2])
+        filt.append(sim.out[0, L.OT.iso_aw + 2])
     np.testing.assert_allclose(filt, C.weight(np.array(raw), 1000.0, "Wk"), rtol=1e-9, atol=1e-9)
 
 

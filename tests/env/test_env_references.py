@@ -35,12 +35,12 @@ def test_reward_terms_kernel_matches_the_docstring_definitions():
     w = _weights(rng)
     steps = rng.integers(0, max_steps, n).astype(np.int64)
     for trial in range(5):
-        out[:, L.O_ISO_MS:L.O_ISO_MS + 6] = rng.uniform(0, 4, (n, 6))
-        out[:, L.O_EULER:L.O_EULER + 3] = rng.normal(0, 0.4, (n, 3))
-        out[:, L.O_STOP_I] = rng.uniform(0, 300, n) * (rng.random(n) < 0.5)
+        out[:, L.OT.iso_ms:L.OT.iso_ms + 6] = rng.uniform(0, 4, (n, 6))
+        out[:, L.OT.euler:L.OT.euler + 3] = rng.normal(0, 0.4, (n, 3))
+        out[:, L.OT.stop_impulse] = rng.uniform(0, 300, n) * (rng.random(n) < 0.5)
         status = rng.choice([0, 0, 0, 1, 2, 3, 4], n)
-        out[:, L.O_STATUS] = status
-        out[0, L.O_ISO_MS + 4] = math.inf                  # a non-finite term counts as divergence
+        out[:, L.OT.status] = status
+        out[0, L.OT.iso_ms + 4] = math.inf                  # a non-finite term counts as divergence
         act = rng.uniform(-1, 1, (n, 8))
         terms = np.zeros((n, 8))
         reward, term, trunc = np.zeros(n), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
@@ -49,8 +49,8 @@ def test_reward_terms_kernel_matches_the_docstring_definitions():
         reward_terms(out, act, np.array([w[k] for k in naive.REWARD_TERMS]), tilt, max_steps, steps, terms,
                      reward, term, trunc, flags)
         for e in range(n):
-            t, r, te, tr, fl = naive.reward_terms(out[e, L.O_ISO_MS:L.O_ISO_MS + 6], out[e, L.O_EULER],
-                                                  out[e, L.O_EULER + 1], act[e], out[e, L.O_STOP_I], w,
+            t, r, te, tr, fl = naive.reward_terms(out[e, L.OT.iso_ms:L.OT.iso_ms + 6], out[e, L.OT.euler],
+                                                  out[e, L.OT.euler + 1], act[e], out[e, L.OT.stop_impulse], w,
                                                   int(status[e]), tilt, before[e] + 1, max_steps)
             for j, name in enumerate(naive.REWARD_TERMS):
                 assert terms[e, j] == pytest.approx(t[name], rel=1e-12, abs=1e-300), name
@@ -84,9 +84,9 @@ def test_every_reward_term_is_nonzero_in_one_rollout_and_equals_its_definition()
 
 # ---- observation ---------------------------------------------------------------------------------------
 def _obs_reference(st, out, fmax, roll, pitch):
-    return naive.base_observation(st[L.S_VEL + 2], roll, pitch, st[L.S_OMEGA], st[L.S_OMEGA + 1],
-                                  out[L.O_SEAT:L.O_SEAT + 3], out[L.O_FWD], out[L.O_STROKE:L.O_STROKE + 10],
-                                  out[L.O_STROKE_RATE:L.O_STROKE_RATE + 10], st[L.S_ACT:L.S_ACT + 8], fmax)
+    return naive.base_observation(st[L.ST.vel + 2], roll, pitch, st[L.ST.omega], st[L.ST.omega + 1],
+                                  out[L.OT.seat_acc:L.OT.seat_acc + 3], out[L.OT.forward_speed], out[L.OT.stroke:L.OT.stroke + 10],
+                                  out[L.OT.stroke_rate:L.OT.stroke_rate + 10], st[L.ST.act_force:L.ST.act_force + 8], fmax)
 
 
 def test_base_observation_kernel_matches_the_env_table_with_per_vehicle_force_limits():
@@ -99,7 +99,7 @@ def test_base_observation_kernel_matches_the_env_table_with_per_vehicle_force_li
     o = np.zeros((n, 37))
     base_observation(st, out, fmax, o)
     for e in range(n):
-        ref = _obs_reference(st[e], out[e], fmax[e], out[e, L.O_EULER], out[e, L.O_EULER + 1])
+        ref = _obs_reference(st[e], out[e], fmax[e], out[e, L.OT.euler], out[e, L.OT.euler + 1])
         np.testing.assert_allclose(o[e], ref, rtol=1e-14, atol=0)
 
 
@@ -115,7 +115,7 @@ def test_observed_roll_and_pitch_are_the_hulls_angles_from_scipy():
     for _ in range(100):
         obs, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 8))
         st, out = env.sim.state[0], env.sim.out[0]
-        qw, qx, qy, qz = st[L.S_QUAT:L.S_QUAT + 4]
+        qw, qx, qy, qz = st[L.ST.quat:L.ST.quat + 4]
         yaw, pitch, roll = Rotation.from_quat([qx, qy, qz, qw]).as_euler("ZYX")
         ref = np.clip(_obs_reference(st, out, fmax, roll, pitch), -10, 10)
         np.testing.assert_allclose(obs[:37], ref, rtol=1e-6, atol=1e-6)
@@ -129,7 +129,7 @@ def test_observed_roll_and_pitch_are_the_hulls_angles_from_scipy():
 def test_preview_batch_matches_the_surface_ahead_of_each_track():
     preview_batch = _kernel("tracked_env.observation", "preview_batch")
     import terrains
-    from tracked_env.sim import TerrainBank
+    from tracked_env.sim.simulator import TerrainBank
     rng = np.random.default_rng(4)
     tr = [terrains.make("rigid_rough", np.random.default_rng(0), length_m=30.0),
           terrains.make("mixed_offroad", np.random.default_rng(1), length_m=40.0)]
@@ -159,8 +159,8 @@ def test_preview_batch_matches_the_surface_ahead_of_each_track():
     for e in range(n):
         t = tr[slot[e]]
         x0, x1, y0, y1 = t.bounds
-        state[e, L.S_POS:L.S_POS + 3] = [rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-1, 2)]
-        out[e, L.O_EULER + 2] = rng.uniform(-np.pi, np.pi)
+        state[e, L.ST.pos:L.ST.pos + 3] = [rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-1, 2)]
+        out[e, L.OT.euler + 2] = rng.uniform(-np.pi, np.pi)
     ground_z = rng.uniform(-1.0, -0.5, n)
     x_first = rng.uniform(0.3, 1.0, n)
     gauge = rng.uniform(1.2, 2.0, n)
@@ -168,7 +168,7 @@ def test_preview_batch_matches_the_surface_ahead_of_each_track():
     preview_batch(state, out, ground_z, x_first, gauge, n_pts, step_m, slot, bank.elev, bank.gv, tmap, trut, res)
     for e in range(n):
         t = tr[slot[e]]
-        ref = naive.preview(state[e, L.S_POS], state[e, L.S_POS + 1], state[e, L.S_POS + 2], out[e, L.O_EULER + 2],
+        ref = naive.preview(state[e, L.ST.pos], state[e, L.ST.pos + 1], state[e, L.ST.pos + 2], out[e, L.OT.euler + 2],
                             ground_z[e], x_first[e], gauge[e], n_pts, step_m, t.elevation.astype(np.float64),
                             pools[e].dense(t.shape), t.origin[0], t.origin[1], t.cell_m)
         np.testing.assert_allclose(res[e], ref, rtol=1e-12, atol=1e-12)

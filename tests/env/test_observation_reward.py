@@ -65,11 +65,11 @@ def test_base_observation_kernel_columns_from_their_sources_with_per_vehicle_for
     fmax = np.array([1000.0, 2500.0, 5000.0, 7.5, 1e5])
     o = np.full((n, N_BASE_OBS + 3), np.nan)
     base_observation(state, out, fmax, o)
-    src = {"hull_vz": state[:, L.S["vel"]][:, 2:3], "roll": out[:, L.O["euler"]][:, 0:1],
-           "pitch": out[:, L.O["euler"]][:, 1:2], "roll_rate": state[:, L.S["omega"]][:, 0:1],
-           "pitch_rate": state[:, L.S["omega"]][:, 1:2], "seat_acc": out[:, L.O["seat_acc"]],
-           "forward_speed": out[:, L.O["forward_speed"]], "stroke": out[:, L.O["stroke"]],
-           "stroke_rate": out[:, L.O["stroke_rate"]], "actuator_force": state[:, L.S["act_force"]]}
+    src = {"hull_vz": state[:, L.STATE["vel"]][:, 2:3], "roll": out[:, L.OUT["euler"]][:, 0:1],
+           "pitch": out[:, L.OUT["euler"]][:, 1:2], "roll_rate": state[:, L.STATE["omega"]][:, 0:1],
+           "pitch_rate": state[:, L.STATE["omega"]][:, 1:2], "seat_acc": out[:, L.OUT["seat_acc"]],
+           "forward_speed": out[:, L.OUT["forward_speed"]], "stroke": out[:, L.OUT["stroke"]],
+           "stroke_rate": out[:, L.OUT["stroke_rate"]], "actuator_force": state[:, L.STATE["act_force"]]}
     assert list(src) == [f[0] for f in OBS_FIELDS]
     for name, x in src.items():
         scale = OBS_SCALE[name] if OBS_SCALE[name] is not None else fmax[:, None]
@@ -95,14 +95,14 @@ def test_observation_angles_and_rates_against_the_quaternion_and_body_omega():
     gap = 0.0
     for obs, _, _, _, sim in _rollout("rigid_rough", 80):
         st = sim.state[0]
-        w, x, y, z = st[L.S["quat"]]
+        w, x, y, z = st[L.STATE["quat"]]
         yaw, pitch, roll = Rotation.from_quat([x, y, z, w]).as_euler("ZYX")
-        omega = st[L.S["omega"]]
+        omega = st[L.STATE["omega"]]
         assert obs[OBS["roll"]][0] == pytest.approx(roll / 0.2, abs=2e-6)
         assert obs[OBS["pitch"]][0] == pytest.approx(pitch / 0.2, abs=2e-6)
         assert obs[OBS["roll_rate"]][0] == pytest.approx(omega[0], rel=1e-6, abs=1e-7)
         assert obs[OBS["pitch_rate"]][0] == pytest.approx(omega[1], rel=1e-6, abs=1e-7)
-        assert obs[OBS["hull_vz"]][0] == pytest.approx(st[L.S["vel"]][2], rel=1e-6, abs=1e-7)
+        assert obs[OBS["hull_vz"]][0] == pytest.approx(st[L.STATE["vel"]][2], rel=1e-6, abs=1e-7)
         gap = max(gap, abs(roll - pitch), abs(omega[0] - omega[1]) * 0.01)
     assert gap > 1e-3, "roll and pitch never differed: the test could not tell them apart"
 
@@ -112,15 +112,15 @@ def test_every_reward_term_is_active_sums_to_the_reward_and_matches_its_definiti
     seen = dict.fromkeys(TERMS, 0)
     for _, r, info, a, sim in _rollout("mixed_offroad", 120):
         out = sim.out[0]
-        ms = out[L.O["iso_ms"]]
-        roll, pitch = out[L.O["euler"]][:2]
+        ms = out[L.OUT["iso_ms"]]
+        roll, pitch = out[L.OUT["euler"]][:2]
         a = np.clip(a, -1.0, 1.0)
         want = {"seat_vertical": -w["seat_vertical"] * ms[2],
                 "seat_horizontal": -w["seat_horizontal"] * (ms[0] + ms[1]),
                 "roll_acc": -w["roll_acc"] * ms[3], "pitch_acc": -w["pitch_acc"] * ms[4],
                 "roll_angle": -w["roll_angle"] * roll ** 2, "pitch_angle": -w["pitch_angle"] * pitch ** 2,
                 "effort": -w["effort"] * np.mean(a * a),
-                "bump_stop": -w["bump_stop"] * out[L.O["stop_impulse"]][0] / 1000.0}
+                "bump_stop": -w["bump_stop"] * out[L.OUT["stop_impulse"]][0] / 1000.0}
         got = info["reward_terms"]
         assert list(got) == list(TERMS)
         for k in TERMS:

@@ -14,7 +14,7 @@ import tracked_env  # noqa: F401
 from terrains import Terrain, TerrainConfig, TerrainSampler, make
 from tracked_env.env import TrackedVehicleEnv
 from tracked_env.params import SoilParams, VehicleParams
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 
 ROOT = Path(__file__).resolve().parents[2]
 FLAT = dict(terrain="flat_rigid", episode_seconds=1.0)

@@ -7,7 +7,7 @@ import pytest
 
 from terrains import Terrain
 from tracked_env.params import SoilParams, VehicleParams
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 from tracked_env.sim import layout as L
 
 VP = VehicleParams()
@@ -38,18 +38,18 @@ def test_drop_from_one_metre_lands_bounces_lower_and_comes_to_rest():
     sim = Simulator(Terrain.flat("rigid", length_m=30))
     sim.place(x=5.0, drop=1.0)
     sim.command(speed=0.0)
-    z0 = sim.state[0, L.S_POS + 2]
+    z0 = sim.state[0, L.ST.pos + 2]
     rec = _run(sim, 4.0)
-    z = np.array([s[L.S_POS + 2] for s, _ in rec])
-    z_static = sim.state[0, L.S_POS + 2]
+    z = np.array([s[L.ST.pos + 2] for s, _ in rec])
+    z_static = sim.state[0, L.ST.pos + 2]
     assert z_static < z0 - 0.9                                   # it fell the metre
     i_land = int(np.argmax(z < z_static + 0.05))
     assert z[i_land:].max() < z0 - 0.5                           # any bounce stays far below the drop height
-    vz = np.array([s[L.S_VEL + 2] for s, _ in rec])
+    vz = np.array([s[L.ST.vel + 2] for s, _ in rec])
     assert abs(vz[-20:]).max() < 0.05                            # at rest again
     # no wheel through the pavement: the track pads (a stiff penalty) compress by centimetres at the 1 m
     # impact and by millimetres at rest
-    sink = np.array([o[L.O["sinkage_max"]] for _, o in rec])
+    sink = np.array([o[L.OUT["sinkage_max"]] for _, o in rec])
     assert sink.max() < 0.06 and sink[-20:].max() < 0.005
 
 
@@ -59,12 +59,12 @@ def test_free_heave_oscillation_loses_energy():
     sim.place(x=5.0)
     sim.command(speed=0.0)
     _run(sim, 1.5)
-    z_rest = sim.state[0, L.S_POS + 2]
+    z_rest = sim.state[0, L.ST.pos + 2]
     sim.command(speed=0.0, lift=2.0e4)                          # a 20 kN push for 0.2 s
     _run(sim, 0.2)
     sim.command(speed=0.0)
     rec = _run(sim, 3.0, every=0.005)
-    dz = np.array([s[L.S_POS + 2] for s, _ in rec]) - z_rest
+    dz = np.array([s[L.ST.pos + 2] for s, _ in rec]) - z_rest
     env = [abs(dz[k:k + 100]).max() for k in range(0, len(dz), 100)]      # envelope per 0.5 s
     assert env[0] > 5e-3
     # non-increasing up to 1 % of the first swing (mm-level track and pad chatter at the end)
@@ -78,14 +78,14 @@ def test_steep_side_slope(slope_deg):
     sim.place(x=5.0, y=0.0, speed=3.0)
     sim.command(speed=3.0)
     rec = _run(sim, 13.0)
-    x = np.array([s[L.S_POS] for s, _ in rec])
-    roll = np.array([o[L.O_EULER] for _, o in rec])
+    x = np.array([s[L.ST.pos] for s, _ in rec])
+    roll = np.array([o[L.OT.euler] for _, o in rec])
     on_slope = x > 34.0
     assert on_slope.sum() > 50
     # lies on the slope, rolled a few degrees further by the softer downhill suspension (load transfer)
     r = abs(roll[on_slope]).mean()
     assert math.radians(slope_deg - 1) < r < math.radians(slope_deg + 6), math.degrees(r)
-    sink = np.array([o[L.O["sinkage_max"]] for _, o in rec])
+    sink = np.array([o[L.OUT["sinkage_max"]] for _, o in rec])
     assert sink.max() < 0.03                                       # no track through the pavement
 
 
@@ -97,10 +97,10 @@ def test_full_actuator_force_against_the_stops():
     for sign in (1, -1, 1, -1, 1, -1):
         sim.command(speed=0.0, actuators=[sign * f] * 8)
         rec = _run(sim, 0.6)
-        strokes += [o[L.O_STROKE:L.O_STROKE + 8] for _, o in rec]
+        strokes += [o[L.OT.stroke:L.OT.stroke + 8] for _, o in rec]
     s = np.array(strokes)
     assert s.max() < VP.bump_travel + 0.05 and s.min() > -VP.rebound_travel - 0.05   # the stops hold
-    assert sim.out[0, L.O_STOP_I] >= 0
+    assert sim.out[0, L.OT.stop_impulse] >= 0
 
 
 def test_very_soft_soil_the_vehicle_bogs_down_but_stays_finite():
@@ -109,11 +109,11 @@ def test_very_soft_soil_the_vehicle_bogs_down_but_stays_finite():
     sim.place(x=5.0)
     sim.command(speed=3.0)
     rec = _run(sim, 6.0)
-    sink = np.array([o[L.O["sinkage_mean"]].mean() for _, o in rec])
-    v = np.array([o[L.O_FWD] for _, o in rec])
+    sink = np.array([o[L.OUT["sinkage_mean"]].mean() for _, o in rec])
+    v = np.array([o[L.OT.forward_speed] for _, o in rec])
     assert sink[-1] > 0.2                                        # deep ruts: the hull ends up near the mud
     assert abs(v[-100:]).mean() < 1.5                            # bogged down: far below the 3 m/s command
-    assert sim.state[0, L.S_POS + 2] > -2.0                      # sinks, but not through the world
+    assert sim.state[0, L.ST.pos + 2] > -2.0                      # sinks, but not through the world
 
 
 def test_rigid_pavement_from_standstill_to_top_speed_and_reversing():
@@ -121,18 +121,18 @@ def test_rigid_pavement_from_standstill_to_top_speed_and_reversing():
     sim.place(x=5.0)
     sim.command(speed=0.0)
     rec = _run(sim, 1.0)
-    assert abs(rec[-1][1][L.O_FWD]) < 0.05                       # standing still at speed 0
+    assert abs(rec[-1][1][L.OT.forward_speed]) < 0.05                       # standing still at speed 0
     sim.command(speed=20.0, mode=L.MODE_ENGINE)                  # the engine map limits the top speed
     rec = _run(sim, 25.0, every=0.05)
-    v = np.array([o[L.O_FWD] for _, o in rec])
+    v = np.array([o[L.OT.forward_speed] for _, o in rec])
     top = VP.engine_speed[-1] / VP.gear_ratios[-1] * VP.sprocket_radius
     assert 5.0 < v.max() <= top * 1.05
     sim2 = Simulator(Terrain.flat("rigid", length_m=60, width_m=8), )
     sim2.place(x=40.0)
     sim2.command(speed=-3.0)
     rec = _run(sim2, 6.0)
-    assert abs(rec[-1][1][L.O_FWD] + 3.0) < 0.3                  # reverses at the commanded speed
-    assert sim2.state[0, L.S_POS] < 40.0 - 10.0
+    assert abs(rec[-1][1][L.OT.forward_speed] + 3.0) < 0.3                  # reverses at the commanded speed
+    assert sim2.state[0, L.ST.pos] < 40.0 - 10.0
 
 
 def test_turning_on_the_spot():
@@ -141,7 +141,7 @@ def test_turning_on_the_spot():
     sim.command(speed=0.0, yaw_rate=0.5)
     yaw0 = 0.0
     rec = _run(sim, 4.0)
-    yaw = np.unwrap(np.array([o[L.O_EULER + 2] for _, o in rec]))
+    yaw = np.unwrap(np.array([o[L.OT.euler + 2] for _, o in rec]))
     assert 0.8 < yaw[-1] - yaw0 < 2.5                             # turned (skid-steer, some slip)
-    xy = np.array([s[L.S_POS:L.S_POS + 2] for s, _ in rec])
+    xy = np.array([s[L.ST.pos:L.ST.pos + 2] for s, _ in rec])
     assert np.hypot(*(xy[-1] - xy[0])) < 1.0                      # on the spot

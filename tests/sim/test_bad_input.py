@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tracked_env.params import SoilParams, VehicleParams
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 from terrains import Terrain, get_soil
 
 

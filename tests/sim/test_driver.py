@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 from tracked_env.sim import layout as L
 from tracked_env.sim.driver import PathFollower
 from terrains import Terrain

@@ -7,8 +7,9 @@ from scipy.optimize import fsolve
 
 import naive
 from tracked_env.sim import soil as K
-from tracked_env.sim.step import solve6
-from tracked_env.sim.track import DDU, DLT, KEQ, KU, NEXP, RUT, node_block, span_newton
+from tracked_env.sim.hull import solve6
+from tracked_env.sim.layout import NR
+from tracked_env.sim.track import node_block, span_newton
 from tracked_env.sim.track_reference import analytic_deflection, discrete_deflection
 
 
@@ -71,7 +72,7 @@ def test_span_newton_solves_the_discrete_catenary(n_exp):
     rut = np.zeros(4)
     u = np.zeros(4)
     nd = node_block(4)
-    nd[DLT], nd[DDU], nd[RUT], nd[NEXP], nd[KEQ], nd[KU] = delta0, slope, rut, n, keq, ku
+    nd[NR.delta], nd[NR.ddu], nd[NR.rut], nd[NR.n_exp], nd[NR.k_eq], nd[NR.k_u] = delta0, slope, rut, n, keq, ku
     res = span_newton(u, T, ds, b, nd, 0, 0.0, 30, np.zeros(24))
     ref = fsolve(lambda v: naive.catenary_residual(v, T, ds, b, delta0, slope, rut, n, keq, ku), np.full(4, 0.01),
                  xtol=1e-13)

@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 
 import naive
 from terrains import SOILS, Terrain
-from tracked_env.params import SOIL_KC, SOIL_KPHI, VehicleParams, pack_soil
+from tracked_env.params import SC, VehicleParams, pack_soil
 from tracked_env.sim import soil as K
 
 B = 0.30
@@ -53,7 +53,7 @@ def test_bekker_equivalent_modulus_against_wong_table_2_3(name):
     assert n == s.n
     assert keq_row == pytest.approx(keq, rel=1e-9)          # the kernel's soil table lookup
     # the width matters: half the plate width, twice the cohesive part
-    assert K.soil_row(table, 1, B / 2)[1] == pytest.approx(2 * table[1, SOIL_KC] / B + table[1, SOIL_KPHI],
+    assert K.soil_row(table, 1, B / 2)[1] == pytest.approx(2 * table[1, SC.k_c] / B + table[1, SC.k_phi],
                                                            rel=1e-12)
     # virgin pressure at 5 cm sinkage (no rut, reload line far stiffer)
     p, _, yields = K.soil_pressure(0.05, 0.0, n, keq_row, 1e12, False)
@@ -86,7 +86,7 @@ def test_static_vehicle_on_a_bump_has_its_wheel_vertices_on_the_surface():
     Allowance 0.5 mm for the line between the nodes sharing the load, and a wheel may stand up to 1 mm
     above the surface (carried by its neighbouring nodes).  A lookup one cell (5 cm) off on this bump's
     flanks (slope up to 0.26) moves the surface by up to 13 mm: the test checks it would see that."""
-    from tracked_env.sim import Simulator
+    from tracked_env.sim.simulator import Simulator
     from tracked_env.sim import layout as L
     vp = VehicleParams()
     t = _bump_terrain()
@@ -97,19 +97,19 @@ def test_static_vehicle_on_a_bump_has_its_wheel_vertices_on_the_surface():
         sim.step(n_substeps=100)                 # 10 s: the placement transient has died out
     assert not any(sim.status().values())
     st, out = sim.state[0], sim.out[0]
-    assert np.linalg.norm(st[L.S["vel"]]) < 1e-3 and np.linalg.norm(st[L.S["omega"]]) < 1e-3
-    qw, qx, qy, qz = st[L.S["quat"]]
+    assert np.linalg.norm(st[L.STATE["vel"]]) < 1e-3 and np.linalg.norm(st[L.STATE["omega"]]) < 1e-3
+    qw, qx, qy, qz = st[L.STATE["quat"]]
     R = Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
-    centres = naive.wheel_centres_body(vp, st[L.S["q"]])
+    centres = naive.wheel_centres_body(vp, st[L.STATE["q"]])
     radii = [vp.wheel_radius] * 4 + [vp.rear_wheel_radius]
     rigid = SOILS["rigid"]
     ds = min(abs(vp.road_wheel_x[k] - vp.road_wheel_x[k + 1]) for k in range(3)) / 5.0
     gaps, power = [], []
     for k in range(10):
-        v = st[L.S["pos"]] + R @ (centres[k] - np.array([0.0, 0.0, radii[k % 5]]))
+        v = st[L.STATE["pos"]] + R @ (centres[k] - np.array([0.0, 0.0, radii[k % 5]]))
         h = t.height(v[0], v[1])
         gap = h - v[2]                                          # compression of the pads under the vertex
-        load = out[L.O_WLOAD + k]
+        load = out[L.OT.wheel_load + k]
         bound = max(load, 0.0) / (rigid.k_phi * vp.track_width * ds) + 0.5e-3
         assert -1e-3 <= gap <= bound, (k, gap, bound, load)
         gaps.append(gap)
@@ -117,5 +117,5 @@ def test_static_vehicle_on_a_bump_has_its_wheel_vertices_on_the_surface():
         # the analytic surface itself: the bilinear error is at most |h''| cell^2 / 8 = 1.25 /m * 0.05^2 / 8 = 0.4 mm
         assert h == pytest.approx(float(_bump_height(v[0], v[1])), abs=4e-4)
     assert max(power) > 2.5e-3 + 1e-3                            # a one-cell shift would leave the window
-    assert abs(out[L.O_EULER + 1]) > 0.03                         # the vehicle does stand pitched on the bump
-    assert sum(out[L.O_WLOAD + k] for k in range(10)) > 0.8 * vp.mass_total * 9.81
+    assert abs(out[L.OT.euler + 1]) > 0.03                         # the vehicle does stand pitched on the bump
+    assert sum(out[L.OT.wheel_load + k] for k in range(10)) > 0.8 * vp.mass_total * 9.81

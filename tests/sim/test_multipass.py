@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from tracked_env.params import VehicleParams
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 from tracked_env.sim import soil as K
 from terrains import SOILS, Terrain
 

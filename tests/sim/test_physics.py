@@ -6,7 +6,7 @@ import pytest
 
 from tracked_env import scenarios as sc
 from tracked_env.params import G, VehicleParams
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 from tracked_env.sim import layout as L
 from terrains import SOILS, Terrain
 
@@ -139,8 +139,8 @@ def test_energy_does_not_grow_when_coasting_on_rigid_ground():
     sim.step(n_substeps=500)
 
     def energy():
-        v = sim.state[0, L.S_VEL:L.S_VEL + 3]
-        return 0.5 * VP.mass_total * v @ v + VP.mass_total * G * sim.state[0, L.S_POS + 2]
+        v = sim.state[0, L.ST.vel:L.ST.vel + 3]
+        return 0.5 * VP.mass_total * v @ v + VP.mass_total * G * sim.state[0, L.ST.pos + 2]
     e0 = energy()
     for _ in range(10):
         sim.step(n_substeps=200)

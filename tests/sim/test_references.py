@@ -357,7 +357,7 @@ def test_weightings_at_the_iso_8041_reference_frequency(name):
 def _run_recording(n, seed=0, preset="rigid_rough", speed=4.0):
     """Drive a simulator substep by substep, recording the state before each substep and the outputs."""
     import terrains
-    from tracked_env.sim import Simulator
+    from tracked_env.sim.simulator import Simulator
     t = terrains.make(preset, np.random.default_rng(seed), length_m=60.0)
     sim = Simulator(t)
     sim.place(x=0.0, speed=speed)
@@ -379,11 +379,11 @@ def test_kernel_seat_acceleration_is_the_rigid_body_point_acceleration():
     s = np.array(sim.vehicles[0].seat_position)
     worst = 0.0
     for st, out in zip(before, outs):
-        qw, qx, qy, qz = st[L.S["quat"]]
+        qw, qx, qy, qz = st[L.STATE["quat"]]
         R = Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
-        A = R.T @ out[L.O_HACC:L.O_HACC + 3]
-        ref = naive.seat_acceleration(A, out[L.O_ALPHA:L.O_ALPHA + 3], st[L.S["omega"]], s)
-        got = out[L.O_SEAT:L.O_SEAT + 3]
+        A = R.T @ out[L.OT.hull_acc:L.OT.hull_acc + 3]
+        ref = naive.seat_acceleration(A, out[L.OT.alpha:L.OT.alpha + 3], st[L.STATE["omega"]], s)
+        got = out[L.OT.seat_acc:L.OT.seat_acc + 3]
         worst = max(worst, np.max(np.abs(got - ref)) / (np.max(np.abs(ref)) + 1e-3))
     # the kernel keeps A in the body frame; we rebuild it from the world output with scipy's rotation
     # (a rotation and back: rounding 1e-15 relative to |A| ~ 10 m/s^2)
@@ -397,15 +397,15 @@ def test_kernel_iso_filters_of_all_six_axes_are_the_reference_cascade():
     sim, _, outs = _run_recording(1500, seed=3)
     fs = 1.0 / sim.dt
     for a, ax in enumerate(C.AXES):
-        raw = outs[:, L.O_SEAT + a] if a < 3 else outs[:, L.O_ALPHA + a - 3]
+        raw = outs[:, L.OT.seat_acc + a] if a < 3 else outs[:, L.OT.alpha + a - 3]
         ref = naive.iso_filter_stream(C.sos(C.AXIS_WEIGHTING[ax], fs), raw)
-        got = outs[:, L.O_ISO_AW + a]
+        got = outs[:, L.OT.iso_aw + a]
         np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(ref)))
         # the per-call accumulators (one substep per call here): mean square, fourth power, peak
-        np.testing.assert_allclose(outs[:, L.O_ISO_MS + a], ref ** 2, rtol=1e-9, atol=1e-12 * np.max(ref ** 2))
-        np.testing.assert_allclose(outs[:, L.O_ISO_Q4 + a], ref ** 4 * sim.dt, rtol=1e-9,
+        np.testing.assert_allclose(outs[:, L.OT.iso_ms + a], ref ** 2, rtol=1e-9, atol=1e-12 * np.max(ref ** 2))
+        np.testing.assert_allclose(outs[:, L.OT.iso_q4 + a], ref ** 4 * sim.dt, rtol=1e-9,
                                    atol=1e-12 * np.max(ref ** 4 * sim.dt))
-        np.testing.assert_allclose(outs[:, L.O_ISO_PEAK + a], np.abs(ref), rtol=1e-9,
+        np.testing.assert_allclose(outs[:, L.OT.iso_peak + a], np.abs(ref), rtol=1e-9,
                                    atol=1e-9 * np.max(np.abs(ref)))
 
 
@@ -448,12 +448,12 @@ def test_pursuit_batch_matches_pure_pursuit_from_the_definition(closed):
             p = paths[slot[e]]
             k = int(rng.integers(0, len(p) - 1))
             base = p[k] + rng.uniform(0, 1) * (p[k + 1] - p[k])
-            state[e, L.S_POS:L.S_POS + 2] = base + rng.normal(0, 0.3 * lookahead / 2, 2)
+            state[e, L.ST.pos:L.ST.pos + 2] = base + rng.normal(0, 0.3 * lookahead / 2, 2)
             yaw = rng.uniform(-np.pi, np.pi)
             # a general orientation: the heading is the yaw of the ZYX angles
             quat = Rotation.from_euler("ZYX", [yaw, rng.normal(0, 0.1), rng.normal(0, 0.1)]).as_quat()
-            state[e, L.S_QUAT:L.S_QUAT + 4] = [quat[3], quat[0], quat[1], quat[2]]
-            out[e, L.O_FWD] = rng.normal(0, 4)
+            state[e, L.ST.quat:L.ST.quat + 4] = [quat[3], quat[0], quat[1], quat[2]]
+            out[e, L.OT.forward_speed] = rng.normal(0, 4)
             index[e] = max(0, k - int(rng.integers(0, 3)))
         start = index.copy()
         cmd = np.zeros((n_env, L.N_CMD))
@@ -461,14 +461,14 @@ def test_pursuit_batch_matches_pure_pursuit_from_the_definition(closed):
         pursuit_batch(state, out, slot, allp, off, plen, pclosed, index, lookahead, max_rate, envs, cmd)
         for e in range(n_env):
             if e not in envs:
-                assert cmd[e, L.C_YAWRATE] == 0.0 and index[e] == start[e]
+                assert cmd[e, L.CM.yaw_rate] == 0.0 and index[e] == start[e]
                 continue
             p = paths[slot[e]]
-            qw, qx, qy, qz = state[e, L.S_QUAT:L.S_QUAT + 4]
+            qw, qx, qy, qz = state[e, L.ST.quat:L.ST.quat + 4]
             yaw = Rotation.from_quat([qx, qy, qz, qw]).as_euler("ZYX")[0]
-            x, y = state[e, L.S_POS], state[e, L.S_POS + 1]
-            w, k, d2 = naive.pure_pursuit(x, y, yaw, abs(out[e, L.O_FWD]) + 0.5, p, start[e], lookahead, closed)
-            assert cmd[e, L.C_YAWRATE] == pytest.approx(np.clip(w, -max_rate, max_rate), rel=1e-9, abs=1e-12)
+            x, y = state[e, L.ST.pos], state[e, L.ST.pos + 1]
+            w, k, d2 = naive.pure_pursuit(x, y, yaw, abs(out[e, L.OT.forward_speed]) + 0.5, p, start[e], lookahead, closed)
+            assert cmd[e, L.CM.yaw_rate] == pytest.approx(np.clip(w, -max_rate, max_rate), rel=1e-9, abs=1e-12)
             # the nearest segment: the same distance (a tie at a shared vertex may pick either segment)
             assert _seg_dist2(np.array([x, y]), p, index[e], closed) == pytest.approx(d2, rel=1e-9, abs=1e-12)
 

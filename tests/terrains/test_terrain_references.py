@@ -10,7 +10,7 @@ import pytest
 import naive
 from terrains import Terrain
 from terrains.terrain import MultiPassState
-from tracked_env.sim import TerrainBank
+from tracked_env.sim.simulator import TerrainBank
 from tracked_env.sim import soil as K
 from tracked_env.sim import state as ST
 

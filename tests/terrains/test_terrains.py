@@ -10,7 +10,7 @@ from terrains import PRESETS, Terrain, TerrainSampler, make
 from terrains import io as tio
 from terrains.roughness import ISO8608_CLASSES, band, iso8608_field, rms_expected
 from tracked_env.params import VehicleParams
-from tracked_env.sim import Simulator
+from tracked_env.sim.simulator import Simulator
 
 CELL, L, W = 0.05, 200.0, 20.0
 NX, NY = int(L / CELL) + 1, int(W / CELL) + 1

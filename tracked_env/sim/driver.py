@@ -11,8 +11,11 @@ import math
 
 import numpy as np
 
-from tracked_env.sim import layout as L
-from tracked_env.jit import njit
+from tracked_env.jit import njit, njit_inline
+from tracked_env.params import PA, PN
+from tracked_env.sim.layout import (CM, MODE_ENGINE, MODE_FREE, MODE_PRESCRIBED, N_SIDES, OT, ST, W, WN)
+from tracked_env.sim.running_gear import interp_ext
+
 
 
 @njit
@@ -110,7 +113,7 @@ class PathFollower:
 @njit
 def pursuit_batch(state, out, slot, paths, path_off, path_len, path_closed, index, lookahead, max_yaw_rate, envs,
                   cmd):
-    """Pure pursuit for the vehicles ``envs`` of a batch: the yaw-rate command into ``cmd[e, C_YAWRATE]``.
+    """Pure pursuit for the vehicles ``envs`` of a batch: the yaw-rate command into ``cmd[e, yaw_rate]``.
 
     Vehicle e follows the course of its terrain slot ``slot[e]``: ``paths[path_off[k]:path_off[k] +
     path_len[k]]``; ``index[e]`` is its nearest segment (updated).  The heading comes from the state's
@@ -118,12 +121,84 @@ def pursuit_batch(state, out, slot, paths, path_off, path_len, path_closed, inde
     for m in range(envs.shape[0]):
         e = envs[m]
         k = slot[e]
-        qw = state[e, L.S_QUAT]
-        qx = state[e, L.S_QUAT + 1]
-        qy = state[e, L.S_QUAT + 2]
-        qz = state[e, L.S_QUAT + 3]
+        qw = state[e, ST.quat]
+        qx = state[e, ST.quat + 1]
+        qy = state[e, ST.quat + 2]
+        qz = state[e, ST.quat + 3]
         yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
         path = paths[path_off[k]:path_off[k] + path_len[k]]
-        w, index[e] = pure_pursuit(state[e, L.S_POS], state[e, L.S_POS + 1], yaw, abs(out[e, L.O_FWD]) + 0.5,
+        w, index[e] = pure_pursuit(state[e, ST.pos], state[e, ST.pos + 1], yaw, abs(out[e, OT.forward_speed]) + 0.5,
                                    path, index[e], lookahead, path_closed[k])
-        cmd[e, L.C_YAWRATE] = min(max(w, -max_yaw_rate), max_yaw_rate)
+        cmd[e, CM.yaw_rate] = min(max(w, -max_yaw_rate), max_yaw_rate)
+
+
+@njit_inline
+def engine_torque_limit(prm, st):
+    """Drive torque limit per sprocket [N m] from the full-load engine map through the gear that gives the
+    most (ideal automatic), shared by the two sprockets, capped at ``tq_max``."""
+    wmean = abs(0.5 * (st[ST.sprocket_speed] + st[ST.sprocket_speed + 1]))
+    n_eng = PN.eng_w
+    best = 0.0
+    for g in range(PN.gear):
+        ratio = prm[PA.gear + g]
+        we = ratio * wmean
+        if we > prm[PA.eng_w + n_eng - 1]:
+            continue
+        if we < prm[PA.eng_w]:
+            we = prm[PA.eng_w]
+        te = interp_ext(prm, PA.eng_w, PA.eng_t, n_eng, we) * ratio
+        if te > best:
+            best = te
+    hi = 0.5 * prm[PA.eta] * best
+    if hi > prm[PA.tq_max]:
+        hi = prm[PA.tq_max]
+    return hi
+
+
+@njit
+def drive(prm, st, cmd, dt, wk, out):
+    """Sprocket drive of both sides: the speed PI drivers (mode 0; mode 1 limited by the engine map),
+    prescribed sprocket speed (mode 2) or free sprockets (mode 3).
+
+    The ground's torque on the belt is ``r_s * belt_force - c_track w``; the sprocket acceleration goes to
+    ``wdot`` of the work buffer ``wk``, the drive torque to ``out[drive_torque]``; the hull takes the rotor's
+    reaction ``-(drive + load)`` in pitch (``Th``).  ``cmd``: speed [m/s], yaw_rate [rad/s], mode, sprocket
+    [rad/s].  Returns the mode.
+    """
+    mode = int(cmd[CM.mode])
+    jb = prm[PA.j_belt]
+    rs = prm[PA.sprocket + 2]
+    half_gauge = 0.5 * prm[PA.gauge]
+    for s in range(N_SIDES):
+        ys = half_gauge if s == 0 else -half_gauge
+        w_s = st[ST.sprocket_speed + s]
+        load = rs * wk[W.belt_force + s] - prm[PA.c_track] * w_s    # torque of the ground on the belt (+ drives)
+        if mode == MODE_PRESCRIBED:
+            tq = -load
+            st[ST.sprocket_speed + s] = cmd[CM.sprocket]
+        elif mode == MODE_FREE:
+            tq = 0.0
+            wk[W.wdot + s] = load / jb
+        else:
+            target = (cmd[CM.speed] - cmd[CM.yaw_rate] * ys) / rs
+            e = target - w_s
+            integ = st[ST.drive_int + s] + e * dt
+            tq = prm[PA.kp] * e + prm[PA.ki] * integ
+            hi = prm[PA.tq_max]
+            lo = -prm[PA.tq_max]
+            if mode == MODE_ENGINE:
+                # the driver's PI is the throttle; brakes may still take -tq_max
+                hi = engine_torque_limit(prm, st)
+            if tq > hi:
+                tq = hi
+            elif tq < lo:
+                tq = lo
+            else:
+                st[ST.drive_int + s] = integ     # anti-windup: integrate only when not saturated
+            wk[W.wdot + s] = (tq + load) / jb
+        out[OT.drive_torque + s] = tq
+        # the belt + sprocket is a rotor carried by the hull: the ground's shear already acts on the hull at
+        # the nodes, so the hull takes the reaction of the rotor's spin-up, -(drive + load) = -J dw/dt
+        if mode != MODE_PRESCRIBED:
+            wk[W.Th + 1] -= tq + load
+    return mode

@@ -1,148 +1,244 @@
-"""Named index ranges of the per-vehicle state, command and output vectors (batch first: ``[n_envs, N]``).
+"""One index scheme for every flat array: a table of named fields per array, with units.
+
+``Layout(name, table)`` turns a table of ``(field, size, unit, description)`` rows into consecutive named
+slices.  Python code indexes with ``LAYOUT["field"]`` (a slice) or ``LAYOUT.at.field`` (the start); kernels
+use the starts ``LAYOUT.at.field`` and sizes ``LAYOUT.n.field`` (named tuples that numba folds into
+constants), never literal offsets.  ``LAYOUT.markdown()`` prints the table for the docs.
+
+The arrays (batch first: ``[n_envs, N]``): ``STATE`` (the integrated state), ``CMD`` (the commands of one
+control step), ``OUT`` (the outputs; the fields from ``iso_aw`` on accumulate over the substeps of one kernel
+call), ``WORK`` (one vehicle's scratch buffer in the kernel) and ``NODE`` (the rows of the per-node block of
+one track side).  The parameter vector's table is ``tracked_env.params.PARAMS`` and the soil table's
+``tracked_env.params.SOIL``, built with the same class.
 
 Wheels are numbered per side front to rear: 0..3 the torsion-bar road wheels, 4 the rear road wheel on the
-tensioner; side 0 is left (+y), side 1 right (-y).  The generalized wheel coordinate ``q`` is the arm angle
-[rad] (below the rearward horizontal) for wheels 0..3 and the tensioner travel [m] (positive = rearward and
-down along the tensioner, tightening the track) for wheel 4.
+tensioner; side 0 is left (+y), side 1 right (-y); a per-wheel array is ``[side * N_WHEELS + wheel]``.  The
+generalized wheel coordinate ``q`` is the arm angle [rad] (below the rearward horizontal) for wheels 0..3
+and the tensioner travel [m] (positive = rearward and down along the tensioner, tightening the track) for
+wheel 4.
 
 Track nodes per side run front to rear: node 0 is the sprocket's lowest point, nodes 0..5 the straight front
 run down to the first road wheel, then four spans of 6 nodes each (shared end nodes are the wheel vertices
-5, 10, 15, 20, 25).  Node ``5 + 5 w`` is the vertex of wheel w.  Nodes 26 and 27 lie on the track's wrap
-round the rear wheel (30 and 60 deg behind its lowest point): the entry into the soil when reversing.
+5, 10, 15, 20, 25).  Node ``vertex_node(w) = 5 + 5 w`` is the vertex of wheel w.  Nodes 26 and 27 lie on the
+track's wrap round the rear wheel (30 and 60 deg behind its lowest point): the entry into the soil when
+reversing.
 """
+from __future__ import annotations
+
+from collections import namedtuple
+
 N_SIDES = 2
-N_WHEELS = 5           # per side
-N_ARMS = 4             # torsion-bar wheels per side
-N_SPANS = 4            # catenary spans per side
-N_PER_SPAN = 6         # x_i = i L / 5, i = 0..5
-N_NODES = 28           # per side: 26 on the front run and the spans, 2 on the rear wheel's wrap
-N_REAR_WRAP = 2        # nodes at 30 and 60 deg behind the rear wheel's lowest point
-N_INTERIOR = 4         # unknown offsets per span
+N_WHEELS = 5                 # per side
+N_ARMS = 4                   # torsion-bar wheels per side
+N_WHEELS_ALL = N_SIDES * N_WHEELS
+N_ACT = N_SIDES * N_ARMS     # actuators, one per torsion-bar station
+N_SPANS = 4                  # catenary spans per side
+N_PER_SPAN = 6               # x_i = i L / 5, i = 0..5
+N_SEG = N_PER_SPAN - 1       # segments per span (and on the straight front run)
+N_INTERIOR = 4               # unknown offsets per span
+N_FRONT = N_SEG + 1          # nodes on the straight front run, sprocket bottom to the first wheel vertex
+N_REAR_WRAP = 2              # nodes at 30 and 60 deg behind the rear wheel's lowest point
+N_NODES = N_FRONT + N_SPANS * N_SEG + N_REAR_WRAP   # 28 per side
+LAST_VERTEX = N_SEG * N_WHEELS                      # node 25, the rear wheel's vertex
+N_AXES = 6                   # ISO 2631-1 seat axes: x, y, z, roll, pitch, yaw
+N_BIQUAD = 4                 # biquad sections per axis
 
 
 def vertex_node(w: int) -> int:
-    return 5 + 5 * w
+    return N_SEG * (w + 1)
 
 
-# ---- state ------------------------------------------------------------------------------------------
-_STATE = [
-    ("pos", 3),        # hull CG position, world [m]
-    ("quat", 4),       # hull orientation, body->world, (w, x, y, z)
-    ("vel", 3),        # hull CG velocity, world [m/s]
-    ("omega", 3),      # hull angular velocity, body frame [rad/s]
-    ("q", 10),         # wheel coordinates [side*5 + wheel]: arm angle [rad] / tensioner travel [m]
-    ("qd", 10),        # their rates
-    ("sprocket_angle", 2),  # [rad]
-    ("sprocket_speed", 2),  # [rad/s], positive drives forward
-    ("act_force", 8),  # actuator forces [N] (vertical at the wheel, + pushes the wheel down)
-    ("drive_int", 2),  # speed driver integrators [rad]
-    ("hold_int", 1),   # dynamometer integrator (scenarios that hold the hull speed) [m]
-    ("time", 1),       # [s]
-    ("u", 32),         # catenary offsets [side, span, 4] along the span normal [m]
-    ("j", 2 * N_NODES * 2),      # shear displacement [side, node, (along track, lateral)] [m]
-    ("delta_prev", 2 * N_NODES),  # previous sinkage of each node [side, node] [m]
-    ("iso_z", 48),     # ISO 2631 filter states [axis (x, y, z, roll, pitch, yaw), biquad 4, 2]
-]
-def slices(fields) -> tuple[dict[str, slice], int]:
-    """Consecutive named slices of (name, size) fields, and the total size."""
-    out, o = {}, 0
-    for name, size in fields:
-        out[name] = slice(o, o + size)
-        o += size
-    return out, o
+class Layout:
+    """Consecutive named slices of one flat float64 array, from a table of (name, size, unit, description)."""
+
+    def __init__(self, name: str, table):
+        self.name = name
+        self.table = tuple((str(f), int(n), str(u), str(d)) for f, n, u, d in table)
+        names = [f for f, *_ in self.table]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Layout {name}: duplicate field names")
+        self.slices: dict[str, slice] = {}
+        o = 0
+        for f, n, _, _ in self.table:
+            self.slices[f] = slice(o, o + n)
+            o += n
+        self.size = o
+        tup = namedtuple(f"{name}_fields", names)
+        self.at = tup(*(s.start for s in self.slices.values()))      # starts
+        self.n = tup(*(n for _, n, _, _ in self.table))               # sizes
+        self.units = {f: u for f, _, u, _ in self.table}
+
+    def __getitem__(self, field: str) -> slice:
+        try:
+            return self.slices[field]
+        except KeyError:
+            raise ValueError(f"{self.name} has no field {field!r}; fields: {list(self.slices)}") from None
+
+    def __contains__(self, field: str) -> bool:
+        return field in self.slices
+
+    def __iter__(self):
+        return iter(self.slices)
+
+    def markdown(self) -> str:
+        rows = ["| field | index | unit | description |", "|---|---|---|---|"]
+        for f, n, u, d in self.table:
+            s = self.slices[f]
+            idx = str(s.start) if n == 1 else f"{s.start}..{s.stop - 1}"
+            rows.append(f"| `{f}` | {idx} | {u} | {d} |")
+        return "\n".join(rows)
 
 
-S, N_STATE = slices(_STATE)
-S_POS = S["pos"].start
-S_QUAT = S["quat"].start
-S_VEL = S["vel"].start
-S_OMEGA = S["omega"].start
-S_Q = S["q"].start
-S_QD = S["qd"].start
-S_SPA = S["sprocket_angle"].start
-S_SPW = S["sprocket_speed"].start
-S_ACT = S["act_force"].start
-S_DRV = S["drive_int"].start
-S_HOLD = S["hold_int"].start
-S_TIME = S["time"].start
-S_U = S["u"].start
-S_J = S["j"].start
-S_DPREV = S["delta_prev"].start
+STATE = Layout("state", [
+    ("pos", 3, "m", "hull CG position, world"),
+    ("quat", 4, "-", "hull orientation, body->world, (w, x, y, z)"),
+    ("vel", 3, "m/s", "hull CG velocity, world"),
+    ("omega", 3, "rad/s", "hull angular velocity, body frame"),
+    ("q", N_WHEELS_ALL, "rad | m", "wheel coordinates [side, wheel]: arm angle / tensioner travel"),
+    ("qd", N_WHEELS_ALL, "rad/s | m/s", "their rates"),
+    ("sprocket_angle", N_SIDES, "rad", "sprocket angle per side"),
+    ("sprocket_speed", N_SIDES, "rad/s", "sprocket speed per side, positive drives forward"),
+    ("act_force", N_ACT, "N", "actuator forces [side, station] (vertical at the wheel, + pushes the wheel down)"),
+    ("drive_int", N_SIDES, "rad", "speed driver integrators"),
+    ("hold_int", 1, "m", "dynamometer integrator (scenarios that hold the hull speed)"),
+    ("time", 1, "s", "simulated time"),
+    ("u", N_SIDES * N_SPANS * N_INTERIOR, "m", "catenary offsets [side, span, node] along the span normal"),
+    ("j", N_SIDES * N_NODES * 2, "m", "shear displacement [side, node, (along track, lateral)]"),
+    ("delta_prev", N_SIDES * N_NODES, "m", "previous sinkage of each node [side, node]"),
+    ("iso_z", N_AXES * N_BIQUAD * 2, "-", "ISO 2631 filter states [axis, biquad, 2]"),
+])
 
-# ---- commands ---------------------------------------------------------------------------------------
-C_ACT = 0          # 8 actuator force commands [N], order side*4 + station
-C_SPEED = 8        # target forward speed [m/s]
-C_YAWRATE = 9      # target yaw rate [rad/s] (differential sprocket speeds)
-C_MODE = 10        # 0 speed PI on the sprockets, 1 PI limited by the engine map, 2 prescribed sprocket
-                   # speed C_SPROCKET, 3 free sprockets (towed, zero torque)
-C_HOLD = 11        # 1: a dynamometer holds the hull's forward speed at C_SPEED (scenarios)
-C_SPROCKET = 12    # prescribed sprocket speed [rad/s] for mode 2
-C_LIFT = 13        # vertical force on the hull CG [N] (a crane; scenarios lower the vehicle with it)
-N_CMD = 14
+CMD = Layout("cmd", [
+    ("act", N_ACT, "-", "actuator force commands [side, station] as fractions of each vehicle's limit "
+                        "(the kernel clips to [-1, 1] and scales by params f_act_max)"),
+    ("speed", 1, "m/s", "target forward speed"),
+    ("yaw_rate", 1, "rad/s", "target yaw rate (differential sprocket speeds)"),
+    ("mode", 1, "-", "0 speed PI on the sprockets, 1 PI limited by the engine map, 2 prescribed sprocket "
+                     "speed, 3 free sprockets (towed, zero torque)"),
+    ("hold", 1, "-", "1: a dynamometer holds the hull's forward speed at `speed` (scenarios)"),
+    ("sprocket", 1, "rad/s", "prescribed sprocket speed for mode 2"),
+    ("lift", 1, "N", "vertical force on the hull CG (a crane; scenarios lower the vehicle with it)"),
+])
 MODE_SPEED_PI, MODE_ENGINE, MODE_PRESCRIBED, MODE_FREE = 0, 1, 2, 3
 
-# ---- outputs ----------------------------------------------------------------------------------------
-_OUT = [
-    ("status", 1),          # bit 0 diverged, bit 1 left the terrain map, bit 2 multi-pass pool full
-    ("seat_acc", 3),        # acceleration of the seat point, hull frame, without gravity [m/s^2]
-    ("hull_acc", 3),        # CG acceleration, world [m/s^2]
-    ("alpha", 3),           # angular acceleration, body [rad/s^2]
-    ("euler", 3),           # roll, pitch, yaw [rad] (ZYX)
-    ("stroke", 10),         # wheel stroke, + bump [m]
-    ("stroke_rate", 10),    # [m/s]
-    ("wheel_load", 10),     # vertical (world) force of the track on each wheel [N]
-    ("ground_force", 3),    # sum of all soil forces on the vehicle, world [N]
-    ("thrust", 2),          # gross tractive effort from shear along the heading per side [N]
-    ("normal_drag", 2),     # horizontal resistance from normal pressure per side (compaction) [N]
-    ("hold_force", 1),      # dynamometer force along the heading [N]
-    ("tension", 2),         # track tension per side [N]
-    ("contact_length", 2),  # length of track in contact per side [m]
-    ("sinkage_mean", 2),    # mean sinkage below the original surface of the contact per side [m]
-    ("sinkage_max", 2),
-    ("drive_torque", 2),    # sprocket torque [N m]
-    ("stop_force", 1),      # sum of bump/rebound stop forces this step [N]
-    ("act_power", 1),       # sum |F v| of the actuators [W]
-    ("forward_speed", 1),   # hull speed along the heading [m/s]
+OUT = Layout("out", [
+    ("status", 1, "-", "bit 0 diverged, bit 1 left the terrain map, bit 2 multi-pass pool full"),
+    ("seat_acc", 3, "m/s^2", "acceleration of the seat point, hull frame, without gravity"),
+    ("hull_acc", 3, "m/s^2", "CG acceleration, world"),
+    ("alpha", 3, "rad/s^2", "angular acceleration, body"),
+    ("euler", 3, "rad", "roll, pitch, yaw (ZYX)"),
+    ("stroke", N_WHEELS_ALL, "m", "wheel stroke, + bump"),
+    ("stroke_rate", N_WHEELS_ALL, "m/s", "wheel stroke rate"),
+    ("wheel_load", N_WHEELS_ALL, "N", "vertical (world) force of the track on each wheel"),
+    ("ground_force", 3, "N", "sum of all soil forces on the vehicle, world"),
+    ("thrust", N_SIDES, "N", "gross tractive effort from shear along the heading per side"),
+    ("normal_drag", N_SIDES, "N", "horizontal resistance from normal pressure per side (compaction)"),
+    ("hold_force", 1, "N", "dynamometer force along the heading"),
+    ("tension", N_SIDES, "N", "track tension per side"),
+    ("contact_length", N_SIDES, "m", "length of track in contact per side"),
+    ("sinkage_mean", N_SIDES, "m", "mean sinkage below the original surface of the contact per side"),
+    ("sinkage_max", N_SIDES, "m", "largest sinkage per side"),
+    ("drive_torque", N_SIDES, "N m", "sprocket torque"),
+    ("stop_force", 1, "N", "sum of bump/rebound stop forces this step"),
+    ("act_power", 1, "W", "sum |F v| of the actuators"),
+    ("forward_speed", 1, "m/s", "hull speed along the heading"),
     # accumulated over the substeps of one kernel call (one control step), not cleared per substep:
-    ("iso_aw", 6),          # ISO-weighted seat acceleration at the last substep: x, y (Wd), z (Wk) [m/s^2],
-                            # roll, pitch, yaw (We) [rad/s^2]
-    ("iso_ms", 6),          # mean of the squared weighted values over the call
-    ("iso_q4", 6),          # sum of aw^4 dt over the call (for VDV)
-    ("iso_peak", 6),        # max |aw| over the call
-    ("act_energy", 1),      # sum |F v| dt of the actuators over the call [J]
-    ("stop_impulse", 1),    # sum of stop forces dt over the call [N s]
-    ("call_time", 1),       # simulated time of the call [s]
-]
-O, N_OUT = slices(_OUT)
-O_STATUS = O["status"].start
-O_SEAT = O["seat_acc"].start
-O_HACC = O["hull_acc"].start
-O_ALPHA = O["alpha"].start
-O_EULER = O["euler"].start
-O_STROKE = O["stroke"].start
-O_STROKE_RATE = O["stroke_rate"].start
-O_WLOAD = O["wheel_load"].start
-O_GF = O["ground_force"].start
-O_THRUST = O["thrust"].start
-O_NDRAG = O["normal_drag"].start
-O_HOLDF = O["hold_force"].start
-O_TENSION = O["tension"].start
-O_CLEN = O["contact_length"].start
-O_SINK = O["sinkage_mean"].start
-O_SINKMAX = O["sinkage_max"].start
-O_TORQUE = O["drive_torque"].start
-O_STOPF = O["stop_force"].start
-O_ACTP = O["act_power"].start
-O_FWD = O["forward_speed"].start
-O_ACC = O["iso_aw"].start     # first accumulator: outputs from here on persist over the substeps of a call
-O_ISO_AW = O["iso_aw"].start
-O_ISO_MS = O["iso_ms"].start
-O_ISO_Q4 = O["iso_q4"].start
-O_ISO_PEAK = O["iso_peak"].start
-O_ACT_E = O["act_energy"].start
-O_STOP_I = O["stop_impulse"].start
-O_CALL_T = O["call_time"].start
-S_ISO = S["iso_z"].start
+    ("iso_aw", N_AXES, "m/s^2 | rad/s^2", "ISO-weighted seat acceleration at the last substep: x, y (Wd), "
+                                          "z (Wk), roll, pitch, yaw (We)"),
+    ("iso_ms", N_AXES, "(m/s^2)^2", "mean of the squared weighted values over the call"),
+    ("iso_q4", N_AXES, "m^4/s^7", "sum of aw^4 dt over the call (for VDV)"),
+    ("iso_peak", N_AXES, "m/s^2", "max |aw| over the call"),
+    ("act_energy", 1, "J", "sum |F v| dt of the actuators over the call"),
+    ("stop_impulse", 1, "N s", "sum of stop forces dt over the call"),
+    ("call_time", 1, "s", "simulated time of the call"),
+])
+N_STATE = STATE.size
+N_CMD = CMD.size
+N_OUT = OUT.size
+# the starts as module constants for kernels (``st[ST.q + k]``, ``out[OT.euler]``, ``cmd[CM.act + i]``)
+ST = STATE.at
+OT = OUT.at
+CM = CMD.at
+FIRST_ACCUMULATOR = OUT.at.iso_aw   # outputs from here on persist over the substeps of a call
 STATUS_DIVERGED = 1
 STATUS_OFF_MAP = 2
 STATUS_STATE_FULL = 4   # the multi-pass state pool was full: some rut writes were dropped (the owner grows it)
+
+# rows of the per-node block ``nodes[row, node]`` the kernel fills for each side (N_NODES columns)
+NODE = Layout("node", [
+    ("hf", 1, "m", "half length of the segment ahead of the node (toward the sprocket)"),
+    ("hr", 1, "m", "half length of the segment behind the node"),
+    ("delta", 1, "m", "sinkage below the original surface"),
+    ("p", 1, "Pa", "normal pressure"),
+    ("yld", 1, "-", "1.0 where the soil yields (virgin loading)"),
+    ("soil", 1, "-", "soil index at the node (-1 off the map)"),
+    ("ddu", 1, "-", "d sinkage / d catenary offset (negative: lifting the line reduces sinkage)"),
+    ("rut", 1, "m", "plastic sinkage already in the multi-pass state"),
+    ("n_exp", 1, "-", "Bekker exponent n"),
+    ("k_eq", 1, "Pa/m^n", "Bekker modulus k_c/b + k_phi (times the node's scatter)"),
+    ("k_u", 1, "Pa/m", "reload-line stiffness"),
+    ("rigid", 1, "-", "1.0 on a rigid surface"),
+    ("damp", 1, "Pa s/m", "soil damping"),
+    ("coh", 1, "Pa", "cohesion c"),
+    ("tan_phi", 1, "-", "tangent of the friction angle"),
+    ("k_shear", 1, "m", "Janosi-Hanamoto shear deformation modulus K"),
+    ("delta_prev", 1, "m", "sinkage of the previous substep (damping rate)"),
+    ("w_front", 1, "-", "pressure-bearing fraction of the half segment ahead"),
+    ("w_rear", 1, "-", "pressure-bearing fraction of the half segment behind"),
+    ("w_span", 1, "-", "mean of the two (the catenary's lumped force)"),
+    ("gnx", 1, "-", "rigid surface normal, world x"),
+    ("gny", 1, "-", "rigid surface normal, world y"),
+    ("gnz", 1, "-", "rigid surface normal, world z"),
+    ("x", 1, "m", "node position, hull frame x"),
+    ("z", 1, "m", "node position, hull frame z"),
+])
+NR = NODE.at            # row index of each quantity
+N_NODE_ROWS = NODE.size
+
+# one vehicle's work buffer: the accumulators before ``nodes`` are zeroed each substep, the per-node block
+# is written before it is read
+WORK = Layout("work", [
+    ("R", 9, "-", "body->world rotation (3, 3)"),
+    ("cx", N_WHEELS_ALL, "m", "wheel centre, hull frame x"),
+    ("cz", N_WHEELS_ALL, "m", "wheel centre, hull frame z"),
+    ("dx", N_WHEELS_ALL, "m/(rad|m)", "d centre x / dq"),
+    ("dz", N_WHEELS_ALL, "m/(rad|m)", "d centre z / dq"),
+    ("ddx", N_WHEELS_ALL, "m/rad^2", "d2 centre x / dq2"),
+    ("ddz", N_WHEELS_ALL, "m/rad^2", "d2 centre z / dq2"),
+    ("Q", N_WHEELS_ALL, "N m | N", "generalized suspension force on each wheel coordinate"),
+    ("Fw", N_WHEELS_ALL * 3, "N", "world force on each wheel (10, 3)"),
+    ("run_z", N_WHEELS_ALL, "N", "vertical pull of the front and top runs on wheels 0 and 4"),
+    ("Fh", 3, "N", "world force on the hull at the CG"),
+    ("Th", 3, "N m", "body torque on the hull"),
+    ("tmp3", 3, "-", "scratch 3-vector"),
+    ("u4", N_INTERIOR, "m", "one span's offsets"),
+    ("sink_tot", N_SIDES, "m^2", "sinkage times bearing length over the bottom run"),
+    ("wsum", N_SIDES, "m", "bearing length"),
+    ("sink_w", N_SIDES, "m", "bearing length of the bottom run"),
+    ("sink_max", N_SIDES, "m", "largest sinkage"),
+    ("belt_force", N_SIDES, "N", "shear force of the ground along the belt"),
+    ("v_belt", N_SIDES, "m/s", "belt speed"),
+    ("ds_span", N_SPANS, "m", "segment length of each span"),
+    ("mx", N_SPANS, "-", "span normal, hull x"),
+    ("mz", N_SPANS, "-", "span normal, hull z"),
+    ("wdot", N_SIDES, "rad/s^2", "sprocket acceleration"),
+    ("M", 36, "kg | kg m | kg m^2", "hull mass matrix with the wheels eliminated (6, 6)"),
+    ("rhs", 6, "N | N m", "its right-hand side; the hull accelerations after the solve"),
+    ("Pm", 9, "-", "projector off a wheel's path (3, 3)"),
+    ("Sk", 9, "m", "skew matrix of a wheel position (3, 3)"),
+    ("SP", 9, "m", "Sk Pm (3, 3)"),
+    ("uv", 3, "-", "unit path direction of a wheel"),
+    ("fb", 3, "N", "body force on a wheel"),
+    ("bb", 3, "m/s^2", "bias acceleration of a wheel"),
+    ("wr", N_WHEELS_ALL * 3, "m", "wheel positions, body (10, 3)"),
+    ("wu", N_WHEELS_ALL * 3, "-", "unit path directions (10, 3)"),
+    ("wb", N_WHEELS_ALL * 3, "m/s^2", "bias accelerations (10, 3)"),
+    ("wg", N_WHEELS_ALL, "m/s^2", "free path acceleration of each wheel"),
+    ("wl", N_WHEELS_ALL, "m/(rad|m)", "|dc/dq|"),
+    ("qdd", N_WHEELS_ALL, "rad/s^2 | m/s^2", "wheel coordinate accelerations"),
+    ("scr", 24, "-", "scratch of the span solver"),
+    ("nodes", NODE.size * N_NODES, "-", "per-node block (NODE rows, N_NODES columns), not zeroed"),
+])
+W = WORK.at
+WN = WORK.n
+N_WORK = WORK.size

@@ -3,8 +3,7 @@ import math
 
 import numpy as np
 
-from tracked_env.params import (SOIL_C, SOIL_DAMP, SOIL_K, SOIL_KC, SOIL_KPHI, SOIL_KU, SOIL_N,
-                                SOIL_RIGID, SOIL_TANPHI)
+from tracked_env.params import SC
 from tracked_env.jit import njit, njit_inline
 
 
@@ -69,10 +68,10 @@ def soil_pressure(delta, rut, n, keq, ku, rigid):
 @njit_inline
 def soil_row(table, k, b):
     """(n, keq, ku, rigid, c, tan_phi, K, damping) of soil k for track width b."""
-    n = table[k, SOIL_N]
-    keq = table[k, SOIL_KC] / b + table[k, SOIL_KPHI]
-    return (n, keq, table[k, SOIL_KU], table[k, SOIL_RIGID] > 0.5, table[k, SOIL_C],
-            table[k, SOIL_TANPHI], table[k, SOIL_K], table[k, SOIL_DAMP])
+    n = table[k, SC.n]
+    keq = table[k, SC.k_c] / b + table[k, SC.k_phi]
+    return (n, keq, table[k, SC.k_u], table[k, SC.rigid] > 0.5, table[k, SC.c],
+            table[k, SC.tan_phi], table[k, SC.K], table[k, SC.damping])
 
 
 @njit_inline

@@ -7,6 +7,10 @@ the next free slot, and when the pool is full the write is dropped and the calle
 (``STATUS_STATE_FULL``) so the Python owner can grow the pool between steps.  As Chrono's SCM keeps only the
 deformed nodes, a 200 m run costs a few hundred tiles instead of the whole map.
 """
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from tracked_env.jit import njit_inline
@@ -18,6 +22,125 @@ MASK = 31
 
 def tile_grid_shape(nx: int, ny: int) -> tuple[int, int]:
     return ((nx + TILE - 1) // TILE, (ny + TILE - 1) // TILE)
+
+
+@dataclass
+class MultiPassState:
+    """Tiled per-node soil memory of one vehicle.
+
+    ``tile_map`` (ntx, nty) int32: pool slot of each tile or -1; ``rut`` / ``p_max`` (capacity, 32, 32)
+    float32: plastic sinkage below the original surface [m] (never decreases) and the largest pressure the
+    node has carried [Pa]; ``count`` (1,) int64: slots in use; ``shape``: the terrain grid (nx, ny)."""
+
+    tile_map: np.ndarray
+    rut: np.ndarray
+    p_max: np.ndarray
+    count: np.ndarray
+    shape: tuple = field(default=(0, 0))
+
+    @classmethod
+    def zeros(cls, shape: tuple[int, int], capacity: int = 64) -> "MultiPassState":
+        tm = np.full(tile_grid_shape(*shape), -1, dtype=np.int32)
+        return cls(tm, np.zeros((capacity, TILE, TILE), np.float32), np.zeros((capacity, TILE, TILE), np.float32),
+                   np.zeros(1, np.int64), tuple(shape))
+
+    @property
+    def capacity(self) -> int:
+        return self.rut.shape[0]
+
+    @property
+    def tiles_used(self) -> int:
+        return int(self.count[0])
+
+    @property
+    def nbytes(self) -> int:
+        """Memory this vehicle's state holds (tile map + the pool slots in use) [bytes]."""
+        return int(self.tile_map.nbytes + 2 * self.tiles_used * TILE * TILE * 4)
+
+    def copy(self) -> "MultiPassState":
+        n = max(self.tiles_used, 1)
+        cap = max(self.capacity, n)
+        out = MultiPassState.zeros(self.shape, cap)
+        out.assign(self)
+        return out
+
+    def assign(self, other: "MultiPassState") -> None:
+        """Make this state equal to ``other``, in place (its arrays may be views into a simulator)."""
+        if other.shape != self.shape:
+            raise ValueError(f"MultiPassState.assign: grid {other.shape} does not match {self.shape}")
+        n = other.tiles_used
+        if n > self.capacity:
+            raise ValueError(f"MultiPassState.assign: {n} tiles do not fit a pool of {self.capacity}")
+        self.tile_map[...] = other.tile_map
+        self.rut[...] = 0.0
+        self.p_max[...] = 0.0
+        self.rut[:n] = other.rut[:n]
+        self.p_max[:n] = other.p_max[:n]
+        self.count[0] = n
+
+    def reset(self) -> None:
+        """Virgin soil everywhere."""
+        self.tile_map[...] = -1
+        self.rut[...] = 0.0
+        self.p_max[...] = 0.0
+        self.count[0] = 0
+
+    def grown(self, capacity: int) -> "MultiPassState":
+        out = MultiPassState.zeros(self.shape, capacity)
+        out.assign(self)
+        return out
+
+    def dense(self, which: str = "rut") -> np.ndarray:
+        """The full (nx, ny) grid of ``rut`` or ``p_max`` (for plots and tests; costs a full grid)."""
+        pool = {"rut": self.rut, "p_max": self.p_max}.get(which)
+        if pool is None:
+            raise ValueError(f"MultiPassState.dense: which = {which!r}, valid: 'rut', 'p_max'")
+        nx, ny = self.shape
+        out = np.zeros((self.tile_map.shape[0] * TILE, self.tile_map.shape[1] * TILE), np.float32)
+        for ti, tj in zip(*np.nonzero(self.tile_map >= 0)):
+            out[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE] = pool[self.tile_map[ti, tj]]
+        return out[:nx, :ny]
+
+    def value(self, i: int, j: int, which: str = "rut") -> float:
+        slot = self.tile_map[i >> SHIFT, j >> SHIFT]
+        if slot < 0:
+            return 0.0
+        pool = self.rut if which == "rut" else self.p_max
+        return float(pool[slot, i & MASK, j & MASK])
+
+    def write_dense(self, rut: np.ndarray, p_max: np.ndarray) -> None:
+        """Merge dense grids (e.g. the ruts a terrain comes with) into the state: max with what is there."""
+        if rut.shape != self.shape or p_max.shape != self.shape:
+            raise ValueError(f"MultiPassState.write_dense: grids {rut.shape}, {p_max.shape} must be {self.shape}")
+        if np.any(~np.isfinite(rut)) or np.any(rut < 0):
+            raise ValueError("MultiPassState.write_dense: rut depths must be finite and >= 0")
+        ntx, nty = self.tile_map.shape
+        occupied = _tiles_with_positive(rut, ntx, nty)
+        need = list(zip(*np.nonzero(occupied & (self.tile_map < 0))))     # row-major, as the tile loop was
+        if self.tiles_used + len(need) > self.capacity:
+            raise ValueError(f"MultiPassState.write_dense: needs {self.tiles_used + len(need)} tiles, pool has "
+                             f"{self.capacity}; grow it first")
+        for ti, tj in need:
+            self.tile_map[ti, tj] = self.count[0]
+            self.count[0] += 1
+        for ti, tj in zip(*np.nonzero(self.tile_map >= 0)):
+            s = self.tile_map[ti, tj]
+            blk_r = rut[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
+            blk_p = p_max[ti * TILE:(ti + 1) * TILE, tj * TILE:(tj + 1) * TILE]
+            a, b = blk_r.shape
+            self.rut[s, :a, :b] = np.maximum(self.rut[s, :a, :b], blk_r)
+            self.p_max[s, :a, :b] = np.maximum(self.p_max[s, :a, :b], blk_p)
+
+    def tiles_needed(self, rut: np.ndarray) -> int:
+        ntx, nty = self.tile_map.shape
+        return int(_tiles_with_positive(rut, ntx, nty).sum())
+
+
+def _tiles_with_positive(grid: np.ndarray, ntx: int, nty: int) -> np.ndarray:
+    """(ntx, nty) bool: which 32 x 32 tiles of ``grid`` hold a value > 0 (one pass, no loop over tiles)."""
+    pad = np.zeros((ntx * TILE, nty * TILE), dtype=bool)
+    pad[:grid.shape[0], :grid.shape[1]] = grid > 0
+    return pad.reshape(ntx, TILE, nty, TILE).any(axis=(1, 3))
 
 
 @njit_inline

@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 
-from tracked_env.sim.track import DDU, DLT, KEQ, node_block, span_newton
+from tracked_env.sim.layout import NR
+from tracked_env.sim.track import node_block, span_newton
 
 
 def analytic_deflection(T: float, L: float, b: float, k: float, h: float) -> float:
@@ -23,9 +24,9 @@ def discrete_deflection(T: float, L: float, b: float, k: float, h: float, n_iter
     """Maximum offset of the simulator's discretised catenary (6 point forces) for the same case."""
     u = np.zeros(4)
     nd = node_block(4)
-    nd[DLT] = h
-    nd[DDU] = -1.0
-    nd[KEQ] = k
+    nd[NR.delta] = h
+    nd[NR.ddu] = -1.0
+    nd[NR.k_eq] = k
     span_newton(u, T, L / 5.0, b, nd, 0, 0.0, n_iter, np.zeros(24))
     # the line is piecewise linear; its deflection at mid-span is the mean of the two middle offsets
     # (x_2 = 2L/5 and x_3 = 3L/5 straddle L/2), its largest node offset is max(u)

@@ -1,0 +1,352 @@
+"""Soil / pad contact phase: terrain and soil at every track node, the pressure-bearing part of each node's
+track, and the node forces (Bekker normal pressure, Janosi-Hanamoto shear from the transported shear
+displacement) with the multi-pass update where the soil yields.
+
+Per side the nodes are those of ``tracked_env.sim.track`` (rows ``layout.NODE``, columns front to rear).
+Normal pressure at a node is Bekker's virgin curve ``k_eq delta^n`` or the stiff reload line on the
+vehicle's own multi-pass state (``soil.soil_pressure``), plus soil damping; shear stress follows Janosi and
+Hanamoto with the shear displacement ``j`` transported along the belt (Wong: j accumulates from the first
+contact to the rear).
+"""
+import math
+
+from tracked_env.jit import njit, njit_inline
+from tracked_env.sim.hull_frame import add_hull_force, to_world
+from tracked_env.sim.layout import (LAST_VERTEX, NR, N_FRONT, N_NODES, N_SEG, N_WHEELS, OT, ST, STATUS_OFF_MAP, STATUS_STATE_FULL, W, WN)
+from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_node,
+                                  soil_pressure, soil_row)
+from tracked_env.sim.state import tile_bilinear, tile_write_max
+
+
+
+@njit_inline
+def write_rut(tmap, trut, tpmax, tcount, gv, x, y, eyx, eyy, half_width, delta, p):
+    """Multi-pass update across the track width at the world point (x, y) [m] with the hull's lateral unit
+    vector (eyx, eyy): the rut deepens to delta [m] (never rises), the pressure record to p [Pa].  False when
+    the state pool is full (the write is dropped)."""
+    cell = gv[2]
+    nx = int(gv[3])
+    ny = int(gv[4])
+    nb = int(half_width / cell)
+    ok = True
+    for m in range(-nb, nb + 1):
+        xx = x + m * cell * eyx
+        yy = y + m * cell * eyy
+        ii = int(math.floor((xx - gv[0]) / cell + 0.5))
+        jj = int(math.floor((yy - gv[1]) / cell + 0.5))
+        if ii >= 0 and ii < nx and jj >= 0 and jj < ny:
+            if not tile_write_max(tmap, trut, tpmax, tcount, ii, jj, delta, p):
+                ok = False
+    return ok
+
+
+@njit_inline
+def _off_map_node(nodes, nidx):
+    nodes[NR.soil, nidx] = -1.0
+    nodes[NR.delta, nidx] = -1.0
+    nodes[NR.ddu, nidx] = -1.0
+    nodes[NR.p, nidx] = 0.0
+    nodes[NR.yld, nidx] = 0.0
+    nodes[NR.rut, nidx] = 0.0
+    nodes[NR.n_exp, nidx] = 1.0
+    nodes[NR.k_eq, nidx] = 0.0
+    nodes[NR.k_u, nidx] = 1.0
+    nodes[NR.rigid, nidx] = 1.0
+    nodes[NR.damp, nidx] = 0.0
+    nodes[NR.coh, nidx] = 0.0
+    nodes[NR.tan_phi, nidx] = 0.0
+    nodes[NR.k_shear, nidx] = 1.0
+
+
+@njit
+def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale, soil_table, gv, tmap, trut):
+    """Terrain and soil under every node of side ``s`` at the node positions of ``nodes`` (hull x, z rows).
+
+    ``R`` (3, 3) body->world, ``pos`` (3,) CG [m]; ``ys`` the side's y [m]; ``b`` track width [m]; the terrain
+    slot's ``elev`` (nx, ny) [m], ``soil_index`` (nx, ny), ``soil_scale`` (nx, ny), ``soil_table`` (n_soils,
+    N_SOIL_COLS), grid vector ``gv`` (5,); the vehicle's multi-pass tiles ``tmap``, ``trut``.  Writes the soil
+    rows of ``nodes`` (soil, delta, rut, Bekker and shear constants, rigid normal, ddu for span interiors,
+    delta_prev) and the pressure ``p`` at the current sinkage.  Returns the status bits (off the map).
+    """
+    status = 0
+    for nidx in range(N_NODES):
+        wx, wy, wz = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+        gi, gj, tx, ty = grid_cell(gv, wx, wy)
+        nodes[NR.delta_prev, nidx] = st[ST.delta_prev + s * N_NODES + nidx]
+        if gi < 0:
+            status |= STATUS_OFF_MAP
+            _off_map_node(nodes, nidx)
+            continue
+        h = bilinear(elev, gi, gj, tx, ty)
+        ni, nj = nearest_node(gi, gj, tx, ty)
+        sk = soil_index[ni, nj]
+        n_, keq_, ku_, rig_, c_, tp_, K_, dm_ = soil_row(soil_table, sk, b)
+        if not rig_:
+            keq_ *= soil_scale[ni, nj]     # per-node scatter of the Bekker moduli
+        d = h - wz
+        # above the original surface a node cannot touch the soil (ruts only lower it): no rut lookup
+        rr = 0.0 if (rig_ or d <= 0.0) else tile_bilinear(tmap, trut, gi, gj, tx, ty)
+        nodes[NR.soil, nidx] = sk
+        nodes[NR.delta, nidx] = d
+        nodes[NR.rut, nidx] = rr
+        nodes[NR.n_exp, nidx] = n_
+        nodes[NR.k_eq, nidx] = keq_
+        nodes[NR.k_u, nidx] = keq_ if rig_ else ku_
+        nodes[NR.rigid, nidx] = 1.0 if rig_ else 0.0
+        nodes[NR.damp, nidx] = dm_
+        nodes[NR.coh, nidx] = c_
+        nodes[NR.tan_phi, nidx] = tp_
+        nodes[NR.k_shear, nidx] = K_
+        if rig_:
+            gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
+            gn = math.sqrt(gx * gx + gy * gy + 1.0)
+            nodes[NR.gnx, nidx] = -gx / gn
+            nodes[NR.gny, nidx] = -gy / gn
+            nodes[NR.gnz, nidx] = 1.0 / gn
+        interior = N_SEG < nidx < LAST_VERTEX and (nidx % N_SEG) != 0
+        if interior:
+            k = (nidx - N_SEG) // N_SEG
+            if not rig_:
+                gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
+            mwx = R[0, 0] * wk[W.mx + k] + R[0, 2] * wk[W.mz + k]
+            mwy = R[1, 0] * wk[W.mx + k] + R[1, 2] * wk[W.mz + k]
+            mwz = R[2, 0] * wk[W.mx + k] + R[2, 2] * wk[W.mz + k]
+            nodes[NR.ddu, nidx] = gx * mwx + gy * mwy - mwz
+        p, dpd, yl = soil_pressure(d, rr, n_, keq_, ku_, rig_)
+        if p > 0.0:
+            p += dm_ * (d - nodes[NR.delta_prev, nidx]) / dt
+            if p < 0.0:
+                p = 0.0
+        nodes[NR.p, nidx] = p
+        nodes[NR.yld, nidx] = 1.0 if yl else 0.0
+    return status
+
+
+@njit
+def bearing_fractions(nodes, vfw, beta):
+    """Which part of each node's track carries pressure: ``w_front``, ``w_rear`` rows of ``nodes``.
+
+    In motion the soil just behind a node (downstream) was compacted to that node's depth less the elastic
+    p/k_u; where the track rises downstream it unloads along the stiff reload line, so only the first p/k_u
+    of rise carries pressure.  w = mean pressure of that half / node pressure.  At rest (``beta`` = 0, the
+    blend by forward speed ``vfw`` [m/s]) both halves carry the node's pressure.
+    """
+    for nidx in range(N_NODES):
+        nodes[NR.w_front, nidx] = 1.0
+        nodes[NR.w_rear, nidx] = 1.0
+        p = nodes[NR.p, nidx]
+        if p <= 0.0 or nodes[NR.rigid, nidx] > 0.5 or beta <= 0.0:
+            continue
+        if vfw >= 0.0:
+            if nidx == N_NODES - 1:
+                continue
+            D = 0.5 * (nodes[NR.delta, nidx] - nodes[NR.delta, nidx + 1])
+        else:
+            if nidx == 0:
+                continue
+            D = 0.5 * (nodes[NR.delta, nidx] - nodes[NR.delta, nidx - 1])
+        if D <= 0.0:
+            continue
+        e = p / nodes[NR.k_u, nidx]
+        wm = 1.0 - D / (2.0 * e) if D <= e else e / (2.0 * D)
+        w = (1.0 - beta) + beta * wm
+        if vfw >= 0.0:
+            nodes[NR.w_rear, nidx] = w
+        else:
+            nodes[NR.w_front, nidx] = w
+
+
+@njit_inline
+def _bearing_normal(nodes, nidx):
+    """Hull x-z normal of node ``nidx`` weighted by its pressure-bearing half lengths: (fX, fZ) [m], and the
+    bearing lengths ahead and behind (lf, lr) [m] and the neighbour indices (ia, ib)."""
+    ia = nidx - 1 if nidx > 0 else 0
+    ib = nidx + 1 if nidx < N_NODES - 1 else N_NODES - 1
+    lf = nodes[NR.w_front, nidx] * nodes[NR.hf, nidx]
+    lr = nodes[NR.w_rear, nidx] * nodes[NR.hr, nidx]
+    fX = 0.0
+    fZ = 0.0
+    if ia < nidx:
+        sX = nodes[NR.x, nidx] - nodes[NR.x, ia]
+        sZ = nodes[NR.z, nidx] - nodes[NR.z, ia]
+        sl = math.sqrt(sX * sX + sZ * sZ)
+        fX += lf * sZ / sl
+        fZ += -lf * sX / sl
+    if ib > nidx:
+        sX = nodes[NR.x, ib] - nodes[NR.x, nidx]
+        sZ = nodes[NR.z, ib] - nodes[NR.z, nidx]
+        sl = math.sqrt(sX * sX + sZ * sZ)
+        fX += lr * sZ / sl
+        fZ += -lr * sX / sl
+    if fZ < 0.0:
+        fX = -fX
+        fZ = -fZ
+    return fX, fZ, lf, lr, ia, ib
+
+
+@njit_inline
+def _transport_shear(st, jbase, nodes, nidx, order_fwd, vb, dt, sl_long, sl_lat):
+    """Shear displacement at node ``nidx`` [m]: implicit upwind transport along the belt, dj/dt + v_b dj/ds
+    = slip, written to ``st[j]``; returns (j along the track, j lateral)."""
+    up = nidx - 1 if order_fwd else nidx + 1
+    j0 = st[jbase + 2 * nidx]
+    j1 = st[jbase + 2 * nidx + 1]
+    if 0 <= up < N_NODES:
+        jl_up = st[jbase + 2 * up]
+        jt_up = st[jbase + 2 * up + 1]
+        dsu = nodes[NR.hf, nidx] + nodes[NR.hr, up] if order_fwd else nodes[NR.hr, nidx] + nodes[NR.hf, up]
+    else:
+        jl_up = 0.0
+        jt_up = 0.0
+        dsu = 0.0
+    cfl = abs(vb) * dt / dsu if dsu > 1e-9 else 0.0
+    j0 = (j0 + dt * sl_long + cfl * jl_up) / (1.0 + cfl)
+    j1 = (j1 + dt * sl_lat + cfl * jt_up) / (1.0 + cfl)
+    st[jbase + 2 * nidx] = j0
+    st[jbase + 2 * nidx + 1] = j1
+    return j0, j1
+
+
+@njit_inline
+def _distribute_normal(wk, R, base, nidx, Sx, Sz, ys, fnx, fny, fnz):
+    """Pass a node's normal force (world) [N] to the wheels and the hull.  Returns True for a catenary
+    interior node, whose normal force goes to the hull at the node itself with its shear (the tension carries
+    it into the wheels; what the iterated line does not balance stays on the hull)."""
+    if nidx % N_SEG == 0 and nidx >= N_SEG:
+        w = nidx // N_SEG - 1
+        wk[W.Fw + 3 * (base + w)] += fnx
+        wk[W.Fw + 3 * (base + w) + 1] += fny
+        wk[W.Fw + 3 * (base + w) + 2] += fnz
+    elif nidx > LAST_VERTEX:
+        # on the rear wheel's wrap: the pressure passes through the wheel's axle
+        wk[W.Fw + 3 * (base + N_WHEELS - 1)] += fnx
+        wk[W.Fw + 3 * (base + N_WHEELS - 1) + 1] += fny
+        wk[W.Fw + 3 * (base + N_WHEELS - 1) + 2] += fnz
+    elif nidx < N_FRONT - 1:
+        # straight front run: lever rule between the sprocket (hull) and the first wheel
+        f = nidx / N_SEG
+        wk[W.Fw + 3 * base] += f * fnx
+        wk[W.Fw + 3 * base + 1] += f * fny
+        wk[W.Fw + 3 * base + 2] += f * fnz
+        add_hull_force(wk, R, Sx, ys, Sz, (1.0 - f) * fnx, (1.0 - f) * fny, (1.0 - f) * fnz)
+    else:
+        return True
+    return False
+
+
+@njit
+def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv, tmap, trut, tpmax,
+                tcount, out):
+    """Forces of the soil on side ``s`` at every node, and the multi-pass update.
+
+    Walks the nodes in the belt's direction of travel (the shear displacement ``st[j]`` accumulates from the
+    first contact to the rear, through unloaded gaps between the wheels).  At a node carrying pressure p
+    [Pa]: where the soil yields, the plastic sinkage (total less the elastic p/k_u) and p go into the
+    multi-pass tiles across the track width; Janosi-Hanamoto shear from the transported j acts on the hull
+    at the node and along the belt (``belt_force``); the normal force goes to the wheels and the hull
+    (``_distribute_normal``).  ``R`` (3, 3), ``pos``, ``vel`` (world) and ``om`` (body) of the hull; ``ys``
+    side y, ``b`` width [m]; (hx, hy) heading and (eyhx, eyhy) lateral unit vectors (world, horizontal);
+    (Sx, Sz) sprocket bottom [m].  Accumulates ``thrust``, ``normal_drag``, ``ground_force`` into ``out`` and
+    the contact sums into ``wk``.  Returns the status bits (pool full).
+    """
+    base = s * N_WHEELS
+    status = 0
+    jbase = ST.j + s * N_NODES * 2
+    order_fwd = wk[W.v_belt + s] >= 0.0
+    vb = wk[W.v_belt + s]
+    engaged = False
+    for step_i in range(N_NODES):
+        nidx = step_i if order_fwd else N_NODES - 1 - step_i
+        st[ST.delta_prev + s * N_NODES + nidx] = nodes[NR.delta, nidx]
+        p = nodes[NR.p, nidx]
+        if nodes[NR.soil, nidx] < 0.0 or (p <= 0.0 and not engaged):
+            # ahead of the first contact (or off the map) the belt carries no shear displacement
+            st[jbase + 2 * nidx] = 0.0
+            st[jbase + 2 * nidx + 1] = 0.0
+            continue
+        engaged = True
+        rig_ = nodes[NR.rigid, nidx] > 0.5
+        fX, fZ, lf, lr, ia, ib = _bearing_normal(nodes, nidx)
+        area = b * (lf + lr)
+        # belt tangent at the node (front -> rear)
+        tX = nodes[NR.x, ib] - nodes[NR.x, ia]
+        tZ = nodes[NR.z, ib] - nodes[NR.z, ia]
+        tl = math.sqrt(tX * tX + tZ * tZ)
+        tX /= tl
+        tZ /= tl
+        twx = R[0, 0] * tX + R[0, 2] * tZ
+        twy = R[1, 0] * tX + R[1, 2] * tZ
+        twz = R[2, 0] * tX + R[2, 2] * tZ
+        if p > 0.0:
+            # multi-pass: plastic sinkage = total less the elastic part of the reload line (SCM's rule);
+            # the surface springs back by p/k_u only (<= 2 mm at the stiffness used here)
+            if nodes[NR.yld, nidx] > 0.5:
+                wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+                zp = nodes[NR.delta, nidx] - p / nodes[NR.k_u, nidx]
+                if not write_rut(tmap, trut, tpmax, tcount, gv, wx, wy, eyhx, eyhy, 0.5 * b, zp, p):
+                    status |= STATUS_STATE_FULL
+            w_len = lf + lr
+            wk[W.wsum + s] += w_len
+            if N_SEG <= nidx <= LAST_VERTEX:
+                # mean sinkage over the bottom run, first to last road wheel (Bekker's plate length)
+                wk[W.sink_tot + s] += nodes[NR.delta, nidx] * w_len
+                wk[W.sink_w + s] += w_len
+            if nodes[NR.delta, nidx] > wk[W.sink_max + s]:
+                wk[W.sink_max + s] = nodes[NR.delta, nidx]
+        # slip velocity of the belt at the node: hull point velocity + belt speed along the tangent
+        rx = nodes[NR.x, nidx]
+        rz = nodes[NR.z, nidx]
+        vbx = om[1] * rz - om[2] * ys
+        vby = om[2] * rx - om[0] * rz
+        vbz = om[0] * ys - om[1] * rx
+        vpx = vel[0] + R[0, 0] * vbx + R[0, 1] * vby + R[0, 2] * vbz + vb * twx
+        vpy = vel[1] + R[1, 0] * vbx + R[1, 1] * vby + R[1, 2] * vbz + vb * twy
+        vpz = vel[2] + R[2, 0] * vbx + R[2, 1] * vby + R[2, 2] * vbz + vb * twz
+        sl_long = vpx * twx + vpy * twy + vpz * twz
+        sl_lat = vpx * R[0, 1] + vpy * R[1, 1] + vpz * R[2, 1]
+        j0, j1 = _transport_shear(st, jbase, nodes, nidx, order_fwd, vb, dt, sl_long, sl_lat)
+        if p <= 0.0:
+            continue
+        jm = math.sqrt(j0 * j0 + j1 * j1)
+        fsx = 0.0
+        fsy = 0.0
+        fsz = 0.0
+        if jm > 1e-12:
+            tau = janosi_hanamoto(p, jm, nodes[NR.coh, nidx], nodes[NR.tan_phi, nidx], nodes[NR.k_shear, nidx])
+            fl = -tau * area * j0 / jm
+            ft = -tau * area * j1 / jm
+            fsx = fl * twx + ft * R[0, 1]
+            fsy = fl * twy + ft * R[1, 1]
+            fsz = fl * twz + ft * R[2, 1]
+            wk[W.belt_force + s] += fl
+            out[OT.thrust + s] += fsx * hx + fsy * hy
+        # normal force: on soil normal to the track (Bekker/Wong), on a rigid surface along its normal
+        if rig_:
+            pa = p * area
+            fnx = pa * nodes[NR.gnx, nidx]
+            fny = pa * nodes[NR.gny, nidx]
+            fnz = pa * nodes[NR.gnz, nidx]
+        else:
+            fnx = p * b * (R[0, 0] * fX + R[0, 2] * fZ)
+            fny = p * b * (R[1, 0] * fX + R[1, 2] * fZ)
+            fnz = p * b * (R[2, 0] * fX + R[2, 2] * fZ)
+        out[OT.normal_drag + s] -= fnx * hx + fny * hy
+        out[OT.ground_force] += fnx + fsx
+        out[OT.ground_force + 1] += fny + fsy
+        out[OT.ground_force + 2] += fnz + fsz
+        if _distribute_normal(wk, R, base, nidx, Sx, Sz, ys, fnx, fny, fnz):
+            fsx += fnx
+            fsy += fny
+            fsz += fnz
+        # shear goes to the hull at the node
+        add_hull_force(wk, R, rx, ys, rz, fsx, fsy, fsz)
+    return status
+
+
+@njit
+def contact_summary(s, wk, out):
+    """Mean and largest sinkage and the contact length of side ``s`` into ``out``."""
+    if wk[W.sink_w + s] > 0.0:
+        out[OT.sinkage_mean + s] = wk[W.sink_tot + s] / wk[W.sink_w + s]
+    out[OT.sinkage_max + s] = wk[W.sink_max + s]
+    out[OT.contact_length + s] = wk[W.wsum + s]
