@@ -66,10 +66,6 @@ class VehicleBatch:
         self.steps = np.zeros(self.n, dtype=np.int64)
         self.path_index = np.zeros(self.n, dtype=np.int64)
         self.acc = EpisodeAccumulator(self.n, cfg.control_dt)
-        vp = cfg.vehicle
-        self._ground_z = np.full(self.n, vp.ground_z)
-        self._x_first = np.full(self.n, vp.road_wheel_x[0])
-        self._gauge = np.full(self.n, vp.track_gauge)
         self._preview = np.zeros((self.n, 2 * cfg.preview_points))
         self._paths = np.zeros((2, 2))
         self._path_off = np.zeros(self.n_slots, dtype=np.int64)
@@ -275,7 +271,8 @@ class VehicleBatch:
         lay = self._layout
         if cfg.preview:
             b = s.bank
-            preview_batch(st, out, self._ground_z, self._x_first, self._gauge, cfg.preview_points,
+            p = s.params                                # each vehicle's own geometry (set_vehicle)
+            preview_batch(st, out, p[:, PA.ground_z], p[:, PA.wheel_static], p[:, PA.gauge], cfg.preview_points,
                           cfg.preview_step_m, s.slot, b.elev, b.gv, s.tmap, s.trut, self._preview)
             o[:, lay["preview"]] = self._preview / PREVIEW_FIELD[2]
         if cfg.previous_action:

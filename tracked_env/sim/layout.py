@@ -19,7 +19,7 @@ wheel 4.
 
 Track nodes per side run front to rear: node 0 is the sprocket's lowest point, nodes 0..5 the straight front
 run down to the first road wheel, then four spans of 6 nodes each (shared end nodes are the wheel vertices
-5, 10, 15, 20, 25).  Node ``vertex_node(w) = 5 + 5 w`` is the vertex of wheel w.  Nodes 26 and 27 lie on the
+5, 10, 15, 20, 25).  Node ``N_SEG (w + 1) = 5 + 5 w`` is the vertex of wheel w.  Nodes 26 and 27 lie on the
 track's wrap round the rear wheel (30 and 60 deg behind its lowest point): the entry into the soil when
 reversing.
 """
@@ -42,10 +42,6 @@ N_NODES = N_FRONT + N_SPANS * N_SEG + N_REAR_WRAP   # 28 per side
 LAST_VERTEX = N_SEG * N_WHEELS                      # node 25, the rear wheel's vertex
 N_AXES = 6                   # ISO 2631-1 seat axes: x, y, z, roll, pitch, yaw
 N_BIQUAD = 4                 # biquad sections per axis
-
-
-def vertex_node(w: int) -> int:
-    return N_SEG * (w + 1)
 
 
 class Layout:

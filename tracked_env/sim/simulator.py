@@ -135,7 +135,7 @@ class Simulator:
         for v in vehicles:
             if not isinstance(v, VehicleParams):
                 raise ValueError(f"Simulator.vehicle must be VehicleParams, got {type(v).__name__}")
-        self.vehicles = vehicles
+        self.vehicles = list(vehicles)
         self.n_envs = int(n_envs)
         self.dt = float(dt)
         self.n_newton = int(n_newton)
@@ -235,6 +235,16 @@ class Simulator:
     def state_nbytes(self) -> int:
         """Memory of the multi-pass state of all vehicles: tile maps plus the pool slots in use [bytes]."""
         return int(self.tmap.nbytes + 2 * int(self.tcount.sum()) * 32 * 32 * 4)
+
+    def set_vehicle(self, env: int, vehicle: VehicleParams) -> None:
+        """Give vehicle ``env`` new parameters (domain randomisation: mass, stiffness, actuator limit, ...),
+        packed for this simulator's dt; takes effect at the next step (``place`` it for a new start)."""
+        if isinstance(env, bool) or not (isinstance(env, (int, np.integer)) and 0 <= env < self.n_envs):
+            raise ValueError(f"Simulator.set_vehicle: env = {env!r} outside [0, {self.n_envs - 1}]")
+        if not isinstance(vehicle, VehicleParams):
+            raise ValueError(f"Simulator.set_vehicle: vehicle must be VehicleParams, got {type(vehicle).__name__}")
+        self.vehicles[int(env)] = vehicle
+        self.params[int(env)] = pack_vehicle(vehicle, self.dt)
 
     # ------------------------------------------------------------------------------------------------
     def place(self, env: int = 0, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, speed: float = 0.0,
