@@ -418,3 +418,397 @@ def quat_matrix(qw, qx, qy, qz):
         [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
         [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
         [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
+
+
+# =========================================================================================================
+# Substep phases (issue 11 item 7): running gear, track geometry and tension, drive, hull loads and
+# integration, soil at the nodes, bearing fractions.  Written from VehicleParams' fields and the phase
+# modules' docstrings; inputs per vehicle from ``VehicleParams`` (no packed vector).
+# =========================================================================================================
+G_STD = 9.81
+
+
+def _table(xs, ys, x):
+    """Piecewise-linear table y(x): the first value below the table, the last segment extended beyond."""
+    xs, ys = list(xs), list(ys)
+    if x <= xs[0]:
+        return ys[0]
+    for k in range(len(xs) - 1):
+        if x <= xs[k + 1]:
+            break
+    # k is the segment holding x, or the last segment (extrapolation)
+    t = (x - xs[k]) / (xs[k + 1] - xs[k])
+    return (1.0 - t) * ys[k] + t * ys[k + 1]
+
+
+def progressive_stop(e, e_rate, k, e_ref, c):
+    """Bump / rebound stop: F = k e (1 + (e/e_ref)^2) + c de/dt while compressed (e > 0); a stop pushes,
+    never pulls (F >= 0)."""
+    if not e > 0.0:
+        return 0.0
+    return max(0.0, k * e + k * e ** 3 / e_ref ** 2 + c * e_rate)
+
+
+def static_wheel_centres(vp):
+    """(5, 2) hull (x, z) of the static wheel centres: on the static track line plus the radius."""
+    xs = list(vp.road_wheel_x) + [vp.rear_wheel_x]
+    r = [vp.wheel_radius] * 4 + [vp.rear_wheel_radius]
+    return np.array([[xs[w], vp.ground_z + r[w]] for w in range(5)])
+
+
+def tensioner_preload(vp):
+    """Spring force along the tensioner's travel balancing the static track tension: the bottom run (rear
+    vertex toward the last torsion wheel's vertex) and the top run (rear centre toward the sprocket centre)
+    pull the rear wheel with T_static each; the preload is minus their component along the travel."""
+    c = static_wheel_centres(vp)
+    v3 = c[3] - [0.0, vp.wheel_radius]
+    v4 = c[4] - [0.0, vp.rear_wheel_radius]
+    u = np.array([-math.cos(vp.tensioner_angle), -math.sin(vp.tensioner_angle)])
+    e_b = (v3 - v4) / np.hypot(*(v3 - v4))
+    e_t = np.array([vp.sprocket_x, vp.sprocket_z]) - c[4]
+    e_t = e_t / np.hypot(*e_t)
+    return -vp.track_tension_static * float(np.dot(e_b + e_t, u))
+
+
+def running_gear(vp, q, qd, act_force, act_cmd, dt):
+    """The running-gear phase of one substep for vehicle ``vp``.
+
+    ``q``, ``qd`` (10,) wheel coordinates [side*5 + wheel] (arm angle below the rearward horizontal [rad] /
+    tensioner travel [m]); ``act_force`` (8,) actuator forces [N] before the step; ``act_cmd`` (8,) commands
+    as fractions of ``actuator_force_max``; ``dt`` [s].  Returns a dict: ``c``, ``dc``, ``ddc`` (10, 2) hull
+    (x, z) centre and its first and second derivatives by q; ``stroke``, ``stroke_rate`` (10,); ``Q`` (10,)
+    generalized forces; ``act`` (8,) actuator forces after the step; ``stops`` the sum of stop forces [N];
+    ``power`` sum |F v| of the actuators [W]; ``Q_scale`` (10,) sum of the magnitudes of Q's terms."""
+    c0 = static_wheel_centres(vp)
+    L = vp.arm_length
+    a0 = vp.arm_angle_static
+    ta = vp.tensioner_angle
+    u = np.array([-math.cos(ta), -math.sin(ta)])           # rearward and down
+    tau_a = 1.0 / (2.0 * math.pi * vp.actuator_bandwidth)  # first-order lag of corner f: tau = 1/(2 pi f)
+    lag = 1.0 - math.exp(-dt / tau_a)                       # exact discretisation of df/dt = (f_c - f)/tau
+    stop = (vp.stop_stiffness, vp.stop_e_ref, vp.stop_damping)
+    res = {k: np.zeros((10, 2)) for k in ("c", "dc", "ddc")}
+    res.update({k: np.zeros(10) for k in ("stroke", "stroke_rate", "Q", "Q_scale")})
+    res["act"] = np.zeros(8)
+    stops = power = 0.0
+    for s in range(2):
+        for w in range(5):
+            k = 5 * s + w
+            if w < 4:
+                pivot = c0[w] + L * np.array([math.cos(a0), math.sin(a0)])
+                ang = q[k]
+                # c(q) = pivot - L (cos q, sin q); differentiate twice
+                c = pivot - L * np.array([math.cos(ang), math.sin(ang)])
+                dc = L * np.array([math.sin(ang), -math.cos(ang)])
+                ddc = L * np.array([math.cos(ang), math.sin(ang)])
+                stroke = c[1] - c0[w][1]
+                rate = dc[1] * qd[k]
+                # vertical forces on the wheel (+ up): damper, stops, actuator
+                fd = 0.0
+                if vp.damper_stations[w] > 0.5:
+                    if rate > 0:
+                        fd = -_table(vp.damper_velocity, vp.damper_force_bump, abs(rate))
+                    elif rate < 0:
+                        fd = _table(vp.damper_velocity, vp.damper_force_rebound, abs(rate))
+                f_bump = progressive_stop(stroke - vp.bump_travel, rate, *stop)
+                f_reb = progressive_stop(-vp.rebound_travel - stroke, -rate, *stop)
+                a = 4 * s + w
+                f_cmd = min(1.0, max(-1.0, act_cmd[a])) * vp.actuator_force_max
+                f_act = act_force[a] + lag * (f_cmd - act_force[a])
+                res["act"][a] = f_act
+                fv = fd - f_bump + f_reb - f_act
+                tors = vp.torsion_preload[w] + vp.torsion_rate[w] * (a0 - ang)
+                Qk = tors + fv * dc[1]
+                scale = (abs(vp.torsion_preload[w]) + abs(vp.torsion_rate[w] * (a0 - ang))
+                         + (abs(fd) + f_bump + f_reb + abs(f_act)) * abs(dc[1]))
+                stops += f_bump + f_reb
+                power += abs(f_act * rate)
+            else:
+                c = c0[w] + q[k] * u
+                dc = u.copy()
+                ddc = np.zeros(2)
+                stroke = c[1] - c0[w][1]
+                rate = u[1] * qd[k]
+                f_t = progressive_stop(q[k] - vp.tensioner_travel, qd[k], *stop)      # tight stop
+                f_l = progressive_stop(-vp.tensioner_travel - q[k], -qd[k], *stop)    # slack stop
+                pre = tensioner_preload(vp)
+                Qk = pre - vp.tensioner_stiffness * q[k] - vp.tensioner_damping * qd[k] - f_t + f_l
+                scale = (abs(pre) + abs(vp.tensioner_stiffness * q[k]) + abs(vp.tensioner_damping * qd[k])
+                         + f_t + f_l)
+                stops += f_t + f_l
+            res["c"][k], res["dc"][k], res["ddc"][k] = c, dc, ddc
+            res["stroke"][k], res["stroke_rate"][k], res["Q"][k], res["Q_scale"][k] = stroke, rate, Qk, scale
+    res["stops"], res["power"] = stops, power
+    res["weight"] = np.array(([vp.mass_road_wheel] * 4 + [vp.mass_rear_wheel]) * 2) * G_STD
+    return res
+
+
+def track_loop(vp, centres, radii, u):
+    """Track geometry of one side and its tension.
+
+    ``centres`` (5, 2) hull (x, z) wheel centres, ``radii`` (5,), ``u`` (4, 4) catenary offsets [span, node]
+    along each span's normal (the chord's perpendicular pointing up).  Nodes front to rear: 0..5 evenly on
+    the straight front run from the sprocket's lowest point to wheel 0's vertex (lowest point); span k
+    from vertex k to vertex k+1 with nodes at chord fractions i/5 plus the offsets; nodes 26, 27 on the rear
+    wheel's circle 30 and 60 deg behind its lowest point.  Half lengths: hf toward the sprocket, hr away;
+    node 0 has nothing ahead (0); the wrap nodes each stand for a 30 deg arc (hr of node 25 and both halves
+    of 26, 27).  Loop length = front run + bottom polyline (nodes 5..25) + straight top run from the rear
+    centre to the sprocket centre; tension = k (length - free length) when stretched, else 0, with the free
+    length the static loop less T_static / k.  Returns a dict."""
+    spr = np.array([vp.sprocket_x, vp.sprocket_z])
+    bottom = spr - [0.0, vp.sprocket_radius]
+    verts = [np.asarray(centres[w], float) - [0.0, radii[w]] for w in range(5)]
+    X = np.zeros((28, 2))
+    hf = np.zeros(28)
+    hr = np.zeros(28)
+    seg_front = np.hypot(*(verts[0] - bottom)) / 5
+    for i in range(6):
+        X[i] = bottom + (i / 5) * (verts[0] - bottom)
+    normals, ds = np.zeros((4, 2)), np.zeros(4)
+    for k in range(4):
+        a, b = verts[k], verts[k + 1]
+        chord = b - a
+        n = np.array([chord[1], -chord[0]]) / np.hypot(*chord)
+        if n[1] < 0:
+            n = -n
+        normals[k], ds[k] = n, np.hypot(*chord) / 5
+        for i in range(6):
+            off = u[k][i - 1] if 1 <= i <= 4 else 0.0
+            X[5 + 5 * k + i] = a + (i / 5) * chord + off * n
+    r4 = radii[4]
+    for m, ang in enumerate((math.pi / 6, math.pi / 3)):
+        X[26 + m] = np.asarray(centres[4], float) + r4 * np.array([-math.sin(ang), -math.cos(ang)])
+    # half segment lengths: the segment between nodes i and i+1 belongs half to each
+    seg = [seg_front] * 5 + [ds[k] for k in range(4) for _ in range(5)] + [r4 * math.pi / 6] * 2
+    for i in range(27):
+        hr[i] = 0.5 * seg[i]
+        hf[i + 1] = 0.5 * seg[i]
+    hr[27] = 0.5 * r4 * math.pi / 6
+    length = np.hypot(*(verts[0] - bottom))
+    for i in range(5, 25):
+        length += np.hypot(*(X[i + 1] - X[i]))
+    length += np.hypot(*(spr - np.asarray(centres[4], float)))
+    free = track_loop_static(vp) - vp.track_tension_static / vp.track_stiffness
+    T = vp.track_stiffness * (length - free) if length > free else 0.0
+    return {"x": X[:, 0], "z": X[:, 1], "hf": hf, "hr": hr, "T": T, "Tn": max(T, 100.0), "length": length,
+            "free": free, "normals": normals, "ds": ds, "bottom": bottom, "vertex0": verts[0]}
+
+
+def track_loop_static(vp):
+    """The loop length of ``track_loop``'s path model at the static design position (no offsets)."""
+    c = static_wheel_centres(vp)
+    r = [vp.wheel_radius] * 4 + [vp.rear_wheel_radius]
+    v = [c[w] - [0.0, r[w]] for w in range(5)]
+    spr = np.array([vp.sprocket_x, vp.sprocket_z])
+    length = np.hypot(*(v[0] - (spr - [0.0, vp.sprocket_radius])))
+    length += sum(np.hypot(*(v[w + 1] - v[w])) for w in range(4))
+    return length + np.hypot(*(spr - c[4]))
+
+
+def _unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v)
+
+
+def tension_forces(T, X, centres, spr, R, y_side):
+    """Forces of the track tension T [N] of one side, from the node positions ``X`` (28, 2) hull (x, z),
+    wheel ``centres`` (5, 2) and sprocket centre ``spr`` (2,).
+
+    The track pulls each wheel (at its vertex node 5 + 5w) with T along both track segments leaving it:
+    wheel 0 toward the sprocket's lowest point (node 0) and node 6; wheels 1..3 toward their two
+    neighbouring nodes; wheel 4 toward node 24 and along the top run (rear centre -> sprocket centre).  The
+    interior nodes next to a wheel are pulled back toward it with T: the hull takes that reaction at the
+    node.  The sprocket (hull, at its centre) is pulled along the front run toward wheel 0's vertex and
+    along the top run toward the rear centre.  Returns (Fw (5, 3) world per wheel, Fh (3,) world, Th (3,)
+    body torque about the CG, run_z (5,) world z of the front-run pull on wheel 0 and of the top-run pull
+    on wheel 4)."""
+    R = np.asarray(R, float)
+
+    def world(e):                                     # hull x-z vector -> world
+        return R @ np.array([e[0], 0.0, e[1]])
+
+    Fw, Fh, Th, run_z = np.zeros((5, 3)), np.zeros(3), np.zeros(3), np.zeros(5)
+
+    def on_hull(point, e):
+        f = world(e)
+        Fh[:] += f
+        Th[:] += np.cross([point[0], y_side, point[1]], R.T @ f)
+
+    spr = np.asarray(spr, float)
+    for w in range(5):
+        v = X[5 + 5 * w]
+        ahead = X[0] if w == 0 else X[4 + 5 * w]
+        e_a = T * _unit(ahead - v)
+        if w == 4:
+            e_b = T * _unit(spr - np.asarray(centres[4], float))
+        else:
+            e_b = T * _unit(X[6 + 5 * w] - v)
+        Fw[w] = world(e_a) + world(e_b)
+        if w == 0:
+            run_z[w] = world(e_a)[2]
+        if w == 4:
+            run_z[w] = world(e_b)[2]
+        if w > 0:
+            on_hull(ahead, -e_a)
+        if w < 4:
+            on_hull(X[6 + 5 * w], -e_b)
+    on_hull(spr, T * _unit(X[5] - X[0]) + T * _unit(np.asarray(centres[4], float) - spr))
+    return Fw, Fh, Th, run_z
+
+
+def engine_torque_limit(vp, w_left, w_right):
+    """Per-sprocket drive torque limit [N m]: the engine at ratio * mean |sprocket speed| (held at the map's
+    lowest speed while the clutch slips; a gear that would over-speed the engine is not available), its
+    full-load torque times the ratio through the gear giving the most, times the efficiency, shared by two
+    sprockets; at most ``drive_torque_max``."""
+    wm = abs(0.5 * (w_left + w_right))
+    best = 0.0
+    for ratio in vp.gear_ratios:
+        we = ratio * wm
+        if we > vp.engine_speed[-1]:
+            continue
+        we = max(we, vp.engine_speed[0])
+        best = max(best, float(np.interp(we, vp.engine_speed, vp.engine_torque)) * ratio)
+    return min(vp.drive_torque_max, vp.drivetrain_efficiency * best / 2.0)
+
+
+def drive(vp, mode, w, integ, belt_force, speed, yaw_rate, w_prescribed, dt):
+    """The sprocket drive of both sides.  ``w``, ``integ``, ``belt_force`` (2,) sprocket speeds [rad/s],
+    integrators [rad], ground shear along the belt [N]; commands speed [m/s], yaw rate [rad/s], prescribed
+    sprocket speed [rad/s].  Side 0 at y = +gauge/2.
+
+    Belt load torque = r_s * belt_force - c_track w.  Modes 0/1: target w = (v - yaw_rate y)/r_s; PI
+    torque kp e + ki (integ + e dt) limited to [-tq_max, hi] (hi = tq_max, or the engine limit in mode 1);
+    the integrator advances only when the torque is within the limits (anti-windup); w' = (tq + load)/J.
+    Mode 2: the drive holds w at the prescribed speed (tq = -load); mode 3: tq = 0, w' = load / J.  The
+    hull takes the rotor's reaction -(tq + load) in pitch except in mode 2 (there it is zero).  Returns
+    dict with tq, wdot, integ, w (speeds after the phase) and the hull pitch torque added."""
+    rs = vp.sprocket_radius
+    J = (vp.sprocket_inertia + vp.track_mass * rs ** 2 + 4 * vp.road_wheel_spin_inertia * (rs / vp.wheel_radius) ** 2
+         + vp.rear_wheel_spin_inertia * (rs / vp.rear_wheel_radius) ** 2)
+    res = {"tq": np.zeros(2), "wdot": np.zeros(2), "integ": np.array(integ, float), "w": np.array(w, float),
+           "pitch": 0.0}
+    hi = vp.drive_torque_max if mode != 1 else engine_torque_limit(vp, w[0], w[1])
+    for s in range(2):
+        y = 0.5 * vp.track_gauge * (1 if s == 0 else -1)
+        load = rs * belt_force[s] - vp.track_internal_damping * w[s]
+        if mode == 2:
+            tq = -load
+            res["w"][s] = w_prescribed
+        elif mode == 3:
+            tq = 0.0
+            res["wdot"][s] = load / J
+        else:
+            e = (speed - yaw_rate * y) / rs - w[s]
+            cand = integ[s] + e * dt
+            tq = vp.driver_kp * e + vp.driver_ki * cand
+            if tq > hi:
+                tq = hi
+            elif tq < -vp.drive_torque_max:
+                tq = -vp.drive_torque_max
+            else:
+                res["integ"][s] = cand
+            res["wdot"][s] = (tq + load) / J
+        res["tq"][s] = tq
+        if mode != 2:
+            res["pitch"] -= tq + load
+    res["J"] = J
+    return res
+
+
+def hamilton(p, q):
+    """Quaternion product p q, (w, x, y, z)."""
+    pw, pv = p[0], np.asarray(p[1:], float)
+    qw, qv = q[0], np.asarray(q[1:], float)
+    return np.concatenate([[pw * qw - pv @ qv], pw * qv + qw * pv + np.cross(pv, qv)])
+
+
+def integrate(pos, quat, vel, omega, q, qd, w_spr, a_spr, A_body, alpha, qdd, wdot, R, mode, dt):
+    """Semi-implicit (symplectic) Euler over dt: velocities first (world CG acceleration R A, body alpha,
+    qdd, sprocket wdot unless mode 2 prescribes the speed), then positions with the new velocities; the
+    quaternion by q' = 1/2 q (0, omega_body), renormalised.  Returns the new values and R A."""
+    a_w = np.asarray(R, float) @ A_body
+    vel = vel + a_w * dt
+    omega = omega + np.asarray(alpha, float) * dt
+    pos = pos + vel * dt
+    qn = np.asarray(quat, float) + 0.5 * dt * hamilton(quat, np.concatenate([[0.0], omega]))
+    qn = qn / np.linalg.norm(qn)
+    qd = qd + np.asarray(qdd, float) * dt
+    q = q + qd * dt
+    if mode != 2:
+        w_spr = w_spr + np.asarray(wdot, float) * dt
+    a_spr = a_spr + w_spr * dt
+    return dict(pos=pos, quat=qn, vel=vel, omega=omega, q=q, qd=qd, w=w_spr, angle=a_spr, a_world=a_w)
+
+
+def horizontal_heading(R):
+    """Unit horizontal projections of the body x and y axes (world): (hx, hy), (eyx, eyy)."""
+    R = np.asarray(R, float)
+    ex = R[:2, 0] / np.hypot(R[0, 0], R[1, 0])
+    ey = R[:2, 1] / np.hypot(R[0, 1], R[1, 1])
+    return ex[0], ex[1], ey[0], ey[1]
+
+
+def bearing_fraction(p, delta, delta_down, k_u, rigid, beta):
+    """Pressure-bearing fraction of a node's downstream half segment (its mean pressure / the node's).
+
+    Moving, the soil downstream of the node was compacted to the node's depth less the elastic p/k_u; the
+    track's sinkage along the half segment falls linearly by D = (delta - delta_down)/2; the pressure follows
+    the reload line p - k_u * rise, clipped at zero.  Its mean over the half segment is integrated exactly
+    (trapezoids with the kink as a node), blended with 1 (at rest) by beta.  No unloading on a rigid
+    surface, at a node without pressure, or where the track does not rise downstream."""
+    if p <= 0.0 or rigid or beta <= 0.0:
+        return 1.0
+    D = 0.5 * (delta - delta_down)
+    if D <= 0.0:
+        return 1.0
+    e = p / k_u
+    s = np.array([0.0, min(e, D), D])                 # positions along the half segment, in rise units
+    pr = np.maximum(0.0, 1.0 - s / e)
+    mean = float(np.sum(0.5 * (pr[1:] + pr[:-1]) * np.diff(s))) / D
+    return (1.0 - beta) + beta * mean
+
+
+def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, rut, x0, y0, cell, b,
+              delta_prev, dt):
+    """Terrain and soil under the 28 track nodes of one side.
+
+    ``xz`` (28, 2) node positions, hull (x, z); ``u_normals`` (4, 2) span normals (hull x, z);
+    ``elevation``, ``soil_at`` (soil index), ``scale`` (factor on the Bekker moduli) and ``rut`` (plastic
+    sinkage of the multi-pass state) node grids; ``soils`` a list of ``SoilParams``.  Per node: world
+    point pos + R (x, y_side, z); off the map: None; else sinkage delta = surface height (bilinear) -
+    node world z; soil of the nearest grid node; k_eq = (k_c / b + k_phi) * scale on soil, k_phi on a rigid
+    surface (the pad penalty); rut bilinear where delta > 0 on soil (0 above the surface or rigid); on a
+    rigid surface its unit upward normal; for span interior nodes the derivative of delta along the span
+    normal (d delta / du = grad h . m_xy - m_z, m the normal in the world); pressure = ``soil_pressure``
+    plus damping (d - delta_prev)/dt where it presses, not below 0."""
+    R = np.asarray(R, float)
+    res = []
+    for n in range(28):
+        wpt = np.asarray(pos, float) + R @ np.array([xz[n][0], y_side, xz[n][1]])
+        h = bilinear_at(elevation, x0, y0, cell, wpt[0], wpt[1])
+        if h is None:
+            res.append(None)
+            continue
+        i, j = nearest_node_at(x0, y0, cell, elevation.shape[0], elevation.shape[1], wpt[0], wpt[1])
+        sk = int(soil_at[i, j])
+        sp = soils[sk]
+        d = h - wpt[2]
+        keq = sp.k_phi if sp.rigid else (sp.k_c / b + sp.k_phi) * float(scale[i, j])
+        rr = 0.0 if (sp.rigid or d <= 0.0) else bilinear_at(rut, x0, y0, cell, wpt[0], wpt[1])
+        r = dict(soil=sk, delta=d, rut=rr, n_exp=sp.n, k_eq=keq, k_u=sp.k_unload, rigid=float(sp.rigid),
+                 damp=sp.damping, coh=sp.c, tan_phi=math.tan(sp.phi), k_shear=sp.K, delta_prev=delta_prev[n])
+        gx, gy = bilinear_grad_at(elevation, x0, y0, cell, wpt[0], wpt[1])
+        if sp.rigid:
+            nrm = np.array([-gx, -gy, 1.0]) / math.sqrt(gx * gx + gy * gy + 1.0)
+            r.update(gnx=nrm[0], gny=nrm[1], gnz=nrm[2])
+        if 5 < n < 25 and n % 5 != 0:
+            k = (n - 5) // 5
+            m = R @ np.array([u_normals[k][0], 0.0, u_normals[k][1]])
+            r["ddu"] = gx * m[0] + gy * m[1] - m[2]
+        p, dp, yld = soil_pressure(d, rr, sp.n, keq, sp.k_unload, sp.rigid)
+        if p > 0.0:
+            p = max(0.0, p + sp.damping * (d - delta_prev[n]) / dt)
+        r.update(p=p, yld=float(yld), dpdd=dp)
+        res.append(r)
+    return res

@@ -58,7 +58,7 @@ def hull_loads(prm, st, cmd, dt, R, hx, hy, wk, out):
         # the dynamometer pulls at the ground line under the CG (no pitch couple with the thrust, as the
         # uniform-load theories it is compared with assume)
         add_hull_force(wk, R, 0.0, 0.0, prm[PA.ground_z], fh * hx, fh * hy, 0.0)
-        # hold heading and roll: the dynamometer also keeps the vehicle straight
+        # the dynamometer also keeps the vehicle straight: it damps the yaw rate
         wk[W.Th + 2] -= 20.0 * prm[PA.inertia + 2] * st[ST.omega + 2]
 
 
