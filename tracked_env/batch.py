@@ -62,7 +62,7 @@ class VehicleBatch:
         self.draws = 0                                     # terrains generated so far
         self.cmd = np.zeros((self.n, L.N_CMD))
         self.cmd[:, L.CM.speed] = cfg.target_speed
-        self.last_action = np.zeros((self.n, 8))
+        self.last_action = np.zeros((self.n, L.N_ACT))
         self.steps = np.zeros(self.n, dtype=np.int64)
         self.path_index = np.zeros(self.n, dtype=np.int64)
         self.acc = EpisodeAccumulator(self.n, cfg.control_dt)
@@ -254,7 +254,7 @@ class VehicleBatch:
         reward_terms(out, actions, self._w, cfg.tilt_limit, cfg.max_steps, self.steps, self._terms, self._reward,
                      self._term, self._trunc, self._flags)
         self.last_action[...] = actions
-        self.acc.add(out[:, L.OT.iso_ms:L.OT.iso_ms + 6], out[:, L.OT.iso_q4:L.OT.iso_q4 + 6], out[:, L.OT.euler],
+        self.acc.add(out[:, L.OUT['iso_ms']], out[:, L.OUT['iso_q4']], out[:, L.OT.euler],
                      out[:, L.OT.euler + 1], out[:, L.OT.act_energy], self._flags[F_DIVERGED])
         terms = {k: self._terms[:, j] for j, k in enumerate(TERMS)}
         flags = {k: self._flags[j] for j, k in enumerate(FLAGS)}
@@ -289,8 +289,8 @@ class VehicleBatch:
         """Per-vehicle step quantities as arrays (the single env takes row 0)."""
         out, st = self.sim.out, self.sim.state
         return {
-            "iso_ms": out[:, L.OT.iso_ms:L.OT.iso_ms + 6].copy(),
-            "iso_q4": out[:, L.OT.iso_q4:L.OT.iso_q4 + 6].copy(),
+            "iso_ms": out[:, L.OUT['iso_ms']].copy(),
+            "iso_q4": out[:, L.OUT['iso_q4']].copy(),
             "roll": out[:, L.OT.euler].copy(), "pitch": out[:, L.OT.euler + 1].copy(),
             "actuator_energy": out[:, L.OT.act_energy].copy(), "stop_impulse": out[:, L.OT.stop_impulse].copy(),
             "forward_speed": out[:, L.OT.forward_speed].copy(), "x": st[:, L.ST.pos].copy(), "y": st[:, L.ST.pos + 1].copy(),

@@ -158,7 +158,7 @@ def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, 
         sy = math.sin(yaw)
         g = 0.5 * gauge[e]
         zg = state[e, L.ST.pos + 2] + ground_z[e]
-        for side in range(2):
+        for side in range(L.N_SIDES):
             off = g if side == 0 else -g
             for i in range(n_points):
                 d = x_first[e] + (i + 1) * step_m

@@ -340,7 +340,9 @@ PARAMS = Layout("params", [
     ("tens_pre", 1, "N", "tensioner preload balancing the static track tension"),
     ("c_tens", 1, "N s/m", "tensioner damping"),
     ("tens_travel", 1, "m", "tensioner travel to either stop"),
-    ("sprocket", 3, "m", "sprocket centre x, z and radius"),
+    ("sprocket_x", 1, "m", "sprocket centre x, hull frame"),
+    ("sprocket_z", 1, "m", "sprocket centre z, hull frame"),
+    ("sprocket_r", 1, "m", "sprocket (pitch) radius"),
     ("j_belt", 1, "kg m^2", "belt + sprocket + wheel spin inertia at the sprocket"),
     ("k_track", 1, "N/m", "track loop stiffness"),
     ("track_free_len", 1, "m", "unstretched loop length"),
@@ -441,7 +443,9 @@ def pack_vehicle(vp: VehicleParams, dt: float = 1e-3) -> np.ndarray:
     put("tens_pre", tensioner_static_force(vp))
     put("c_tens", vp.tensioner_damping)
     put("tens_travel", vp.tensioner_travel)
-    put("sprocket", [vp.sprocket_x, vp.sprocket_z, vp.sprocket_radius])
+    put("sprocket_x", vp.sprocket_x)
+    put("sprocket_z", vp.sprocket_z)
+    put("sprocket_r", vp.sprocket_radius)
     rs = vp.sprocket_radius
     j_belt = (vp.sprocket_inertia + vp.track_mass * rs * rs
               + 4 * vp.road_wheel_spin_inertia * (rs / vp.wheel_radius) ** 2

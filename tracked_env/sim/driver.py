@@ -167,7 +167,7 @@ def drive(prm, st, cmd, dt, wk, out):
     """
     mode = int(cmd[CM.mode])
     jb = prm[PA.j_belt]
-    rs = prm[PA.sprocket + 2]
+    rs = prm[PA.sprocket_r]
     half_gauge = 0.5 * prm[PA.gauge]
     for s in range(N_SIDES):
         ys = half_gauge if s == 0 else -half_gauge

@@ -11,7 +11,7 @@ import numpy as np
 from tracked_env.params import N_PARAMS, N_SOIL_COLS, PA, VehicleParams, pack_vehicle
 from tracked_env.sim.layout import (CMD, N_ACT, N_ARMS, N_SIDES, N_WHEELS, N_CMD, N_OUT, N_STATE, N_WORK, OUT, STATE, STATUS_DIVERGED, STATUS_OFF_MAP,
                                     STATUS_STATE_FULL)
-from tracked_env.sim.state import MultiPassState, tile_grid_shape
+from tracked_env.sim.state import TILE, MultiPassState, tile_grid_shape
 from tracked_env.sim.step import step_batch, step_serial
 
 DT_DEFAULT = 1e-3  # [s]; see README "Integration": stable on rigid pavement and on the softest soil
@@ -167,8 +167,8 @@ class Simulator:
         n = self.n_envs
         ntx, nty = tile_grid_shape(*self.bank.shape)
         self.tmap = np.full((n, ntx, nty), -1, dtype=np.int32)
-        self.trut = np.zeros((n, capacity, 32, 32), dtype=np.float32)
-        self.tpmax = np.zeros((n, capacity, 32, 32), dtype=np.float32)
+        self.trut = np.zeros((n, capacity, TILE, TILE), dtype=np.float32)
+        self.tpmax = np.zeros((n, capacity, TILE, TILE), dtype=np.float32)
         self.tcount = np.zeros(n, dtype=np.int64)
         self._grow_at = int(0.75 * capacity)
 
@@ -194,8 +194,8 @@ class Simulator:
         """Double the tile pools (at 75 % use, or after an overflow), keeping every vehicle's state."""
         cap = self.trut.shape[1]
         trut, tpmax = self.trut, self.tpmax
-        self.trut = np.zeros((self.n_envs, 2 * cap, 32, 32), dtype=np.float32)
-        self.tpmax = np.zeros((self.n_envs, 2 * cap, 32, 32), dtype=np.float32)
+        self.trut = np.zeros((self.n_envs, 2 * cap, TILE, TILE), dtype=np.float32)
+        self.tpmax = np.zeros((self.n_envs, 2 * cap, TILE, TILE), dtype=np.float32)
         self.trut[:, :cap] = trut
         self.tpmax[:, :cap] = tpmax
         self._grow_at = int(0.75 * 2 * cap)
@@ -234,7 +234,7 @@ class Simulator:
     @property
     def state_nbytes(self) -> int:
         """Memory of the multi-pass state of all vehicles: tile maps plus the pool slots in use [bytes]."""
-        return int(self.tmap.nbytes + 2 * int(self.tcount.sum()) * 32 * 32 * 4)
+        return int(self.tmap.nbytes + 2 * int(self.tcount.sum()) * TILE * TILE * 4)
 
     def set_vehicle(self, env: int, vehicle: VehicleParams) -> None:
         """Give vehicle ``env`` new parameters (domain randomisation: mass, stiffness, actuator limit, ...),

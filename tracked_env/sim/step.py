@@ -72,7 +72,7 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
         Fh[2] -= prm[PA.m_hull] * GRAVITY
         # track and soil, per side
         for s in range(N_SIDES):
-            v_belt[s] = st[ST.sprocket_speed + s] * prm[PA.sprocket + 2]
+            v_belt[s] = st[ST.sprocket_speed + s] * prm[PA.sprocket_r]
         # forward speed of the hull over the ground: which half of each node's track is downstream (unloading)
         vfw = vel[0] * hx + vel[1] * hy
         beta = abs(vfw) / V_UNLOAD

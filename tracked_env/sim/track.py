@@ -121,9 +121,9 @@ def track_nodes(prm, st, s, wk, nodes, out):
     Returns (T [N], T floored at 100 N for the catenary, sprocket bottom x, z [m], first vertex x, z [m]).
     """
     base = s * N_WHEELS
-    rs = prm[PA.sprocket + 2]
-    sx = prm[PA.sprocket]
-    sz = prm[PA.sprocket + 1]
+    rs = prm[PA.sprocket_r]
+    sx = prm[PA.sprocket_x]
+    sz = prm[PA.sprocket_z]
     Sx = sx
     Sz = sz - rs
     vx0 = wk[W.cx + base]
@@ -213,8 +213,8 @@ def track_tension_forces(prm, s, T, R, nodes, wk, Sx, Sz, vx0, vz0, ys):
     sprocket and at the interior nodes next to each wheel (exact momentum: every tension pair cancels), and
     the pull of the front and top runs on wheels 0 and 4 (``run_z``, excluded from their ground load).
     ``R`` (3, 3) body->world; (Sx, Sz) sprocket bottom, (vx0, vz0) first vertex [m]; ``ys`` the side's y [m]."""
-    sx = prm[PA.sprocket]
-    sz = prm[PA.sprocket + 1]
+    sx = prm[PA.sprocket_x]
+    sz = prm[PA.sprocket_z]
     base = s * N_WHEELS
     for w in range(N_WHEELS):
         nidx = N_SEG * (w + 1)
