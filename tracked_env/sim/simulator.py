@@ -331,7 +331,8 @@ class Simulator:
                 actuators: np.ndarray | None = None, hold: bool = False, sprocket_speed: float = 0.0,
                 lift: float = 0.0) -> None:
         """Set one vehicle's command row; ``actuators`` (8,) forces [N] (side, station), stored as fractions
-        of the vehicle's limit."""
+        of the vehicle's limit (the kernel multiplies back: exact for forces that are the limit times a
+        binary fraction, within one rounding (~1e-16 relative) otherwise)."""
         row = np.zeros(N_CMD)
         if actuators is not None:
             f = np.asarray(actuators, dtype=np.float64)
