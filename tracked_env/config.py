@@ -1,7 +1,7 @@
 """The env's validated arguments, ``EnvConfig``, and the checks of what a user passes to reset and step.
 
 ``EnvConfig`` is a frozen dataclass: its numeric fields carry unit, valid range and description in their
-metadata (``tracked_env.params._f``, as ``VehicleParams``; ``describe(cfg)`` prints them), and are checked
+metadata (``tracked_env.params.param_field``, as ``VehicleParams``; ``describe(cfg)`` prints them), and are checked
 against that range in ``__post_init__``; derived values (``n_sub``, ``max_steps``, ``n_obs``, ``samplers``,
 ``fixed_terrain``, and ``vehicle`` with the actuator overrides applied) are computed there too.  ``owner``
 names the class in error messages.  A changed copy: ``dataclasses.replace(cfg, field=value)``.
@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from tracked_env.observation import obs_fields
-from tracked_env.params import VehicleParams, _f
+from tracked_env.params import VehicleParams
+from tracked_env.params import param_field as _f
 from tracked_env.reward import DEFAULT_REWARD_WEIGHTS, TERMS
 
 

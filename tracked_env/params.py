@@ -24,14 +24,18 @@ from tracked_env.sim.layout import N_ARMS, N_AXES, N_BIQUAD, N_SIDES, N_WHEELS, 
 G = 9.81  # standard gravity [m/s^2]
 
 
-def _f(default: Any, unit: str, lo: float, hi: float, source: str, *, lo_open: bool = False,
-       hi_open: bool = False) -> Any:
-    """A dataclass field with unit, valid range and source in its metadata."""
+def param_field(default: Any, unit: str, lo: float, hi: float, source: str, *, lo_open: bool = False,
+                hi_open: bool = False) -> Any:
+    """A dataclass field with unit, valid range and source in its metadata (the parameter dataclasses here
+    and ``tracked_env.config.EnvConfig`` declare their fields with it)."""
     meta = {"unit": unit, "range": (lo, hi), "lo_open": lo_open, "hi_open": hi_open, "source": source}
     if isinstance(default, (tuple, list)):
         default = tuple(float(v) for v in default)
         return field(default=default, metadata=meta)
     return field(default=default, metadata=meta)
+
+
+_f = param_field
 
 
 def _range_text(meta: dict) -> str:
