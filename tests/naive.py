@@ -812,3 +812,201 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
         r.update(p=p, yld=float(yld), dpdd=dp)
         res.append(r)
     return res
+
+
+# =========================================================================================================
+# Contact: the soil's forces on one side's track nodes, shear transport and the multi-pass write
+# =========================================================================================================
+def rut_write_points(x, y, lateral, half_width, x0, y0, cell, nx, ny):
+    """Grid nodes the multi-pass write at the world point (x, y) touches: one sample every grid cell across
+    the track width along the hull's horizontal lateral unit vector, at the offsets m cell with |m| cell <=
+    half_width (m = ..., -1, 0, 1, ... in that order, from -lateral to +lateral), each taken to its nearest
+    grid node (ties to the higher index); samples whose nearest node lies outside the grid are skipped."""
+    out = []
+    m_max = int(half_width / cell) + 2
+    for m in range(-m_max, m_max + 1):
+        if abs(m) * cell > half_width:
+            continue
+        xx = x + m * cell * lateral[0]
+        yy = y + m * cell * lateral[1]
+        i = math.floor((xx - x0) / cell + 0.5)
+        j = math.floor((yy - y0) / cell + 0.5)
+        if 0 <= i < nx and 0 <= j < ny:
+            out.append((i, j))
+    return out
+
+
+def _inward_normal(a, b):
+    """Unit normal (hull x, z) of the track segment from a to b (walked front to rear) on the wheels' side:
+    (dz, -dx) / |d|, which points up on a bottom run that runs rearward."""
+    d = np.asarray(b, float) - np.asarray(a, float)
+    return np.array([d[1], -d[0]]) / math.hypot(d[0], d[1])
+
+
+def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bottom, v_belt, nodes, j_old,
+                grid, pool):
+    """Forces of the soil on the 28 track nodes of one side, the shear-displacement transport and the
+    multi-pass write (what ``contact.node_forces`` is meant to compute), from the definitions.
+
+    Inputs: ``R`` (3, 3) body->world, ``pos`` (3,) CG [m], ``vel`` (3,) CG velocity (world) [m/s], ``omega``
+    (3,) angular velocity (body) [rad/s]; ``y_side`` the side's body y [m]; ``b`` track width [m]; ``dt`` [s];
+    ``heading`` / ``lateral`` the hull's horizontal heading and lateral unit vectors (world x, y);
+    ``sprocket_bottom`` (Sx, Sz) hull frame [m]; ``v_belt`` belt speed [m/s] (> 0: the bottom run moves
+    rearward relative to the hull, i.e. the vehicle drives forward); ``nodes`` 28 dicts keyed by the NODE
+    row names (hf, hr, delta, p, yld, soil, k_u, rigid, coh, tan_phi, k_shear, w_front, w_rear, gnx, gny,
+    gnz, x, z); ``j_old`` (28, 2) shear displacement of the last substep (along the track, lateral) [m];
+    ``grid`` (x0, y0, cell, nx, ny); ``pool`` a ``TilePool`` holding the vehicle's multi-pass state (written
+    in place).
+
+    Definitions (layout docstring: node 0 the sprocket bottom, 0..5 the straight front run, node 5 (w + 1)
+    the vertex of wheel w, 26 and 27 on the rear wheel's wrap):
+
+    * Walk.  Nodes are visited in the belt's direction of travel: front to rear for v_belt >= 0, rear to
+      front otherwise.  Off the map (soil < 0) there is no soil: j = 0, no force.  Ahead of the first loaded
+      node (p > 0) of the walk the belt has not touched the soil yet: j = 0 (Wong: j accumulates from the
+      first contact point).  From there on j is transported through unloaded gaps too (the belt keeps
+      slipping against the soil it first touched), but only loaded nodes carry force.
+    * Slip velocity of the belt at node r = (x, y_side, z): v + R (omega x r) + v_belt t, with t the unit
+      belt tangent (front -> rear, hull x-z plane, rotated to the world); its components along t and along
+      the hull's lateral axis R e_y.
+    * Transport, the implicit upwind scheme of dj/dt + |v_b| dj/ds = slip along the walk:
+      (j - j_old)/dt + |v_b| (j - j_up)/ds = slip, j_up the value just computed at the upstream node (the
+      previous one of the walk).
+    * Janosi-Hanamoto: tau = (c + p tan phi)(1 - exp(-|j|/K)), acting against the vector j = j_long t +
+      j_lat e_y over the bearing area A = b (w_front hf + w_rear hr).
+    * Normal force: on soil p b sum over the two half segments of (bearing length) x (unit normal of that
+      segment), i.e. normal to the track; on a rigid surface p A along the surface normal (gnx, gny, gnz).
+    * Outputs: thrust += shear . heading; normal_drag -= normal . heading; ground_force += normal + shear;
+      belt_force += shear . t; contact sums over loaded nodes: wsum += bearing length, sink_tot / sink_w
+      the same weighted by delta over the bottom run (nodes 5..25), sink_max the largest delta.
+    * Distribution: a wheel vertex node's normal force to its wheel; a node on the rear wheel's wrap to the
+      rear wheel; a front-run node at fraction f of the way from the sprocket bottom to the first wheel
+      vertex sends f of its normal force to wheel 0 and 1 - f to the hull at the sprocket bottom (lever
+      rule); a catenary interior node's normal force to the hull at the node; shear to the hull at the node.
+      A force f (world) at the body point r adds f to the hull force and r x (R^T f) to its body torque.
+    * Multi-pass: where a loaded node yields (yld), the plastic sinkage delta - p / k_u and p are written
+      with max semantics at ``rut_write_points`` (half width b / 2) of the node's world point.  A write
+      into a tile the full pool cannot allocate is dropped and reported (``full``).
+
+    Conventions the docstrings leave open, taken from the kernel: the tangent at a node is the chord between
+    its neighbours (one-sided at the ends of the array); ds is the belt length between the node and its
+    upstream neighbour, the sum of the two half segments between them (hr of the front one + hf of the rear
+    one; on the rear wrap these are arc lengths); at the first node of the array in the walk (no upstream
+    node, ds = 0) the transport term is dropped; below |j| = 1e-12 m there is no shear (no direction);
+    the normal of a segment is taken on the wheels' side as walked front to rear, and when the weighted sum
+    points down (a fold in the line) it is turned up: the ground pushes the track up; the hull's lateral
+    axis for the lateral slip and shear is the body y axis R e_y (not its horizontal projection); the
+    delta_prev record is the node's delta for every node, also off the map.
+
+    Returns a dict: ``j`` (28, 2), ``delta_prev`` (28,), ``Fw`` (5, 3) world force increments per wheel of
+    this side, ``Fh`` (3,), ``Th`` (3,), ``belt_force``, ``wsum``, ``sink_tot``, ``sink_w``, ``sink_max``
+    (-inf without a loaded node), ``thrust``, ``normal_drag``, ``ground_force`` (3,), ``full``; and the
+    rounding scales ``scale_F`` (sum of |force| [N]), ``scale_T`` (sum of |force| |r| [N m]), ``scale_j``
+    (28,) [m].
+    """
+    R = np.asarray(R, float)
+    pos = np.asarray(pos, float)
+    vel = np.asarray(vel, float)
+    omega = np.asarray(omega, float)
+    n_nodes = len(nodes)
+    x0, y0, cell, nx, ny = grid
+    ey_w = R[:, 1]
+    Sx, Sz = sprocket_bottom
+    xz = [np.array([nd["x"], nd["z"]], float) for nd in nodes]
+    body = [np.array([nd["x"], y_side, nd["z"]], float) for nd in nodes]
+
+    def world_xz(v):
+        return R @ np.array([v[0], 0.0, v[1]])
+
+    res = dict(j=np.zeros((n_nodes, 2)), delta_prev=np.array([nd["delta"] for nd in nodes], float),
+               Fw=np.zeros((5, 3)), Fh=np.zeros(3), Th=np.zeros(3), belt_force=0.0, wsum=0.0, sink_tot=0.0,
+               sink_w=0.0, sink_max=-math.inf, thrust=0.0, normal_drag=0.0, ground_force=np.zeros(3),
+               full=False, scale_F=0.0, scale_T=0.0, scale_j=np.zeros(n_nodes))
+
+    def on_hull(r, f):
+        res["Fh"] += f
+        res["Th"] += _cross(r, R.T @ f)
+        res["scale_T"] += np.linalg.norm(f) * np.linalg.norm(r)
+
+    forward = v_belt >= 0.0
+    walk = list(range(n_nodes)) if forward else list(range(n_nodes - 1, -1, -1))
+    touched = False
+    for k, n in enumerate(walk):
+        nd = nodes[n]
+        p = nd["p"]
+        if nd["soil"] < 0 or (p <= 0.0 and not touched):
+            res["j"][n] = 0.0
+            continue
+        touched = True
+        ia, ib = max(n - 1, 0), min(n + 1, n_nodes - 1)
+        t_w = world_xz(_unit(xz[ib] - xz[ia]))
+        lf = nd["w_front"] * nd["hf"]
+        lr = nd["w_rear"] * nd["hr"]
+        area = b * (lf + lr)
+        # slip and transport
+        v_point = vel + R @ _cross(omega, body[n]) + v_belt * t_w
+        slip = np.array([v_point @ t_w, v_point @ ey_w])
+        if k == 0:
+            c, j_up = 0.0, np.zeros(2)
+        else:
+            up = walk[k - 1]
+            ds = nd["hf"] + nodes[up]["hr"] if forward else nd["hr"] + nodes[up]["hf"]
+            c = abs(v_belt) / ds if ds > 1e-9 else 0.0
+            j_up = res["j"][up]
+        # (j - j_old)/dt + c (j - j_up) = slip, solved for j
+        j = (np.asarray(j_old[n], float) / dt + slip + c * j_up) / (1.0 / dt + c)
+        res["j"][n] = j
+        res["scale_j"][n] = np.abs(j_old[n]).sum() + dt * np.abs(slip).sum() + np.abs(j_up).sum()
+        if p <= 0.0:
+            continue
+        # contact sums
+        res["wsum"] += lf + lr
+        if 5 <= n <= 25:
+            res["sink_tot"] += nd["delta"] * (lf + lr)
+            res["sink_w"] += lf + lr
+        res["sink_max"] = max(res["sink_max"], nd["delta"])
+        # multi-pass
+        if nd["yld"] > 0.5:
+            wpt = pos + R @ body[n]
+            z_plastic = nd["delta"] - p / nd["k_u"]
+            for i, jj in rut_write_points(wpt[0], wpt[1], lateral, 0.5 * b, x0, y0, cell, nx, ny):
+                if not pool.write_max(i, jj, z_plastic, p):
+                    res["full"] = True
+        # shear
+        jm = math.hypot(j[0], j[1])
+        f_s = np.zeros(3)
+        if jm > 1e-12:
+            tau = janosi_hanamoto(p, jm, nd["coh"], nd["tan_phi"], nd["k_shear"])
+            f_s = -tau * area * (j[0] * t_w + j[1] * ey_w) / jm
+            res["belt_force"] += f_s @ t_w
+            res["thrust"] += f_s[0] * heading[0] + f_s[1] * heading[1]
+        # normal
+        if nd["rigid"] > 0.5:
+            f_n = p * area * np.array([nd["gnx"], nd["gny"], nd["gnz"]], float)
+        else:
+            nrm = np.zeros(2)
+            if ia < n:
+                nrm += lf * _inward_normal(xz[ia], xz[n])
+            if ib > n:
+                nrm += lr * _inward_normal(xz[n], xz[ib])
+            if nrm[1] < 0.0:
+                nrm = -nrm
+            f_n = p * b * world_xz(nrm)
+        res["normal_drag"] -= f_n[0] * heading[0] + f_n[1] * heading[1]
+        res["ground_force"] += f_n + f_s
+        res["scale_F"] += np.linalg.norm(f_n) + np.linalg.norm(f_s)
+        # distribution
+        if n % 5 == 0 and 5 <= n <= 25:
+            res["Fw"][n // 5 - 1] += f_n
+        elif n > 25:
+            res["Fw"][4] += f_n
+        elif n < 5:
+            S = np.array([Sx, Sz], float)
+            V = xz[5]
+            f = float((xz[n] - S) @ (V - S) / ((V - S) @ (V - S)))
+            res["Fw"][0] += f * f_n
+            on_hull(np.array([Sx, y_side, Sz], float), (1.0 - f) * f_n)
+        else:
+            on_hull(body[n], f_n)
+        on_hull(body[n], f_s)
+    return res
