@@ -15,12 +15,11 @@ to the terrain's base state (virgin soil plus any ruts the terrain came with).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from tracked_env.params import SoilParams, pack_soil
-from tracked_env.sim.state import MultiPassState, tile_grid_shape  # noqa: F401  (the tile format is the simulator's)
+from tracked_env.sim.state import MultiPassState  # noqa: F401  (re-exported: the tile format is the simulator's)
 from terrains.soils import get_soil
 
 N_GRID = 5  # grid vector: x0, y0, cell, nx, ny

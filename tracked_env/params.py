@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from tracked_env.sim.layout import N_ARMS, N_AXES, N_BIQUAD, N_SIDES, N_WHEELS, Layout
+from tracked_env.sim.layout import N_ARMS, N_AXES, N_BIQUAD, N_WHEELS, Layout
 
 G = 9.81  # standard gravity [m/s^2]
 

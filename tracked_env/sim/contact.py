@@ -12,7 +12,8 @@ import math
 
 from tracked_env.jit import njit, njit_inline
 from tracked_env.sim.hull_frame import add_hull_force, to_world
-from tracked_env.sim.layout import (LAST_VERTEX, NR, N_FRONT, N_NODES, N_SEG, N_WHEELS, OT, ST, STATUS_OFF_MAP, STATUS_STATE_FULL, W, WN)
+from tracked_env.sim.layout import (LAST_VERTEX, NR, N_FRONT, N_NODES, N_SEG, N_WHEELS, OT, ST, STATUS_OFF_MAP,
+                                    STATUS_STATE_FULL, W)
 from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_node,
                                   soil_pressure, soil_row)
 from tracked_env.sim.state import tile_bilinear, tile_write_max

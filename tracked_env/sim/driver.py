@@ -13,7 +13,7 @@ import numpy as np
 
 from tracked_env.jit import njit, njit_inline
 from tracked_env.params import PA, PN
-from tracked_env.sim.layout import (CM, MODE_ENGINE, MODE_FREE, MODE_PRESCRIBED, N_SIDES, OT, ST, W, WN)
+from tracked_env.sim.layout import (CM, MODE_ENGINE, MODE_FREE, MODE_PRESCRIBED, N_SIDES, OT, ST, W)
 from tracked_env.sim.running_gear import interp_ext
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from tracked_env.jit import njit, njit_inline
 from tracked_env.params import N_PARAMS, PA
 from tracked_env.sim.hull_frame import add_hull_force, quat_to_rot
-from tracked_env.sim.layout import (CM, MODE_PRESCRIBED, N_SIDES, N_STATE, N_WHEELS, N_WHEELS_ALL, N_WORK, OT, ST, W, WN)
+from tracked_env.sim.layout import (CM, MODE_PRESCRIBED, N_SIDES, N_STATE, N_WHEELS, N_WHEELS_ALL, N_WORK, OT, ST,
+                                    W, WN)
 
 V_LIMIT = 100.0      # |v| [m/s] beyond which a vehicle counts as diverged
 W_LIMIT = 50.0       # |omega| [rad/s]
@@ -98,9 +99,10 @@ def solve6(A, b):
 @njit_inline
 def _eliminate_wheel(wk, R, st, m, qd, Qk, k):
     """Add wheel k's elimination to the hull system ``M``, ``rhs`` of ``wk`` and keep its path data
-    (``wu``, ``wb``, ``wg``, ``wl``) for the back substitution.  Reads ``wr`` (position, body), ``dx``, ``dz``,
-    ``ddx``, ``ddz`` and ``Fw`` (world force) of wheel k; ``m`` mass [kg], ``qd`` rate, ``Qk`` generalized
+    (``wu``, ``wb``, ``wg``, ``wl``) for the back substitution.  Reads ``wr`` (position, body), ``dx``,
+    ``dz``, ``ddx``, ``ddz`` and ``Fw`` (world force) of wheel k; ``m`` mass [kg], ``qd`` rate, ``Qk`` generalized
     force."""
+    o0, o1, o2 = st[ST.omega], st[ST.omega + 1], st[ST.omega + 2]
     dXk = wk[W.dx + k]
     dZk = wk[W.dz + k]
     r0, r1, r2 = wk[W.wr + 3 * k], wk[W.wr + 3 * k + 1], wk[W.wr + 3 * k + 2]
@@ -114,16 +116,17 @@ def _eliminate_wheel(wk, R, st, m, qd, Qk, k):
     wk[W.wu + 3 * k + 2] = wk[W.uv + 2]
     # body force on the wheel
     for a in range(3):
-        wk[W.fb + a] = R[0, a] * wk[W.Fw + 3 * k] + R[1, a] * wk[W.Fw + 3 * k + 1] + R[2, a] * wk[W.Fw + 3 * k + 2]
+        wk[W.fb + a] = (R[0, a] * wk[W.Fw + 3 * k] + R[1, a] * wk[W.Fw + 3 * k + 1]
+                        + R[2, a] * wk[W.Fw + 3 * k + 2])
     # bias acceleration omega x (omega x r) + 2 omega x (d qd) + d' qd^2
-    ox = st[ST.omega + 1] * r2 - st[ST.omega + 2] * r1
-    oy = st[ST.omega + 2] * r0 - st[ST.omega] * r2
-    oz = st[ST.omega] * r1 - st[ST.omega + 1] * r0
+    ox = o1 * r2 - o2 * r1
+    oy = o2 * r0 - o0 * r2
+    oz = o0 * r1 - o1 * r0
     vdx = dXk * qd
     vdz = dZk * qd
-    wk[W.bb] = (st[ST.omega + 1] * oz - st[ST.omega + 2] * oy) + 2.0 * (st[ST.omega + 1] * vdz) + wk[W.ddx + k] * qd * qd
-    wk[W.bb + 1] = (st[ST.omega + 2] * ox - st[ST.omega] * oz) + 2.0 * (st[ST.omega + 2] * vdx - st[ST.omega] * vdz)
-    wk[W.bb + 2] = (st[ST.omega] * oy - st[ST.omega + 1] * ox) + 2.0 * (-st[ST.omega + 1] * vdx) + wk[W.ddz + k] * qd * qd
+    wk[W.bb] = (o1 * oz - o2 * oy) + 2.0 * (o1 * vdz) + wk[W.ddx + k] * qd * qd
+    wk[W.bb + 1] = (o2 * ox - o0 * oz) + 2.0 * (o2 * vdx - o0 * vdz)
+    wk[W.bb + 2] = (o0 * oy - o1 * ox) + 2.0 * (-o1 * vdx) + wk[W.ddz + k] * qd * qd
     wk[W.wb + 3 * k] = wk[W.bb]
     wk[W.wb + 3 * k + 1] = wk[W.bb + 1]
     wk[W.wb + 3 * k + 2] = wk[W.bb + 2]
@@ -134,16 +137,18 @@ def _eliminate_wheel(wk, R, st, m, qd, Qk, k):
             wk[W.Pm + 3 * a + c] = (1.0 if a == c else 0.0) - wk[W.uv + a] * wk[W.uv + c]
     wk[W.Sk + 1] = -r2
     wk[W.Sk + 2] = r1
-    wk[W.Sk + 3 * (1)] = r2
-    wk[W.Sk + 3 * 1 + 2] = -r0
-    wk[W.Sk + 3 * (2)] = -r1
-    wk[W.Sk + 3 * 2 + 1] = r0
+    wk[W.Sk + 3] = r2
+    wk[W.Sk + 3 + 2] = -r0
+    wk[W.Sk + 6] = -r1
+    wk[W.Sk + 6 + 1] = r0
     for a in range(3):
         for c in range(3):
-            wk[W.SP + 3 * a + c] = wk[W.Sk + 3 * a] * wk[W.Pm + c] + wk[W.Sk + 3 * a + 1] * wk[W.Pm + 3 * 1 + c] + wk[W.Sk + 3 * a + 2] * wk[W.Pm + 3 * 2 + c]
+            wk[W.SP + 3 * a + c] = (wk[W.Sk + 3 * a] * wk[W.Pm + c] + wk[W.Sk + 3 * a + 1] * wk[W.Pm + 3 + c]
+                                    + wk[W.Sk + 3 * a + 2] * wk[W.Pm + 6 + c])
     # residual force the wheel passes on: f - m P b - m u g
     for a in range(3):
-        pb = wk[W.Pm + 3 * a] * wk[W.bb] + wk[W.Pm + 3 * a + 1] * wk[W.bb + 1] + wk[W.Pm + 3 * a + 2] * wk[W.bb + 2]
+        pb = (wk[W.Pm + 3 * a] * wk[W.bb] + wk[W.Pm + 3 * a + 1] * wk[W.bb + 1]
+              + wk[W.Pm + 3 * a + 2] * wk[W.bb + 2])
         wk[W.tmp3 + a] = wk[W.fb + a] - m * pb - m * wk[W.uv + a] * g
     wk[W.rhs] += wk[W.tmp3]
     wk[W.rhs + 1] += wk[W.tmp3 + 1]
@@ -154,9 +159,12 @@ def _eliminate_wheel(wk, R, st, m, qd, Qk, k):
     for a in range(3):
         for c in range(3):
             wk[W.M + 6 * a + c] += m * wk[W.Pm + 3 * a + c]
-            wk[W.M + 6 * a + 3 + c] -= m * (wk[W.Pm + 3 * a] * wk[W.Sk + c] + wk[W.Pm + 3 * a + 1] * wk[W.Sk + 3 * 1 + c] + wk[W.Pm + 3 * a + 2] * wk[W.Sk + 3 * 2 + c])
+            wk[W.M + 6 * a + 3 + c] -= m * (wk[W.Pm + 3 * a] * wk[W.Sk + c] + wk[W.Pm + 3 * a + 1] * wk[W.Sk + 3 + c]
+                                            + wk[W.Pm + 3 * a + 2] * wk[W.Sk + 6 + c])
             wk[W.M + 6 * (3 + a) + c] += m * wk[W.SP + 3 * a + c]
-            wk[W.M + 6 * (3 + a) + 3 + c] -= m * (wk[W.SP + 3 * a] * wk[W.Sk + c] + wk[W.SP + 3 * a + 1] * wk[W.Sk + 3 * 1 + c] + wk[W.SP + 3 * a + 2] * wk[W.Sk + 3 * 2 + c])
+            wk[W.M + 6 * (3 + a) + 3 + c] -= m * (wk[W.SP + 3 * a] * wk[W.Sk + c]
+                                                  + wk[W.SP + 3 * a + 1] * wk[W.Sk + 3 + c]
+                                                  + wk[W.SP + 3 * a + 2] * wk[W.Sk + 6 + c])
 
 
 @njit
@@ -194,7 +202,8 @@ def hull_accelerations(prm, st, R, wk):
         w0 = Ab0 + (al1 * r2 - al2 * r1) + wk[W.wb + 3 * k]
         w1 = Ab1 + (al2 * r0 - al0 * r2) + wk[W.wb + 3 * k + 1]
         w2 = Ab2 + (al0 * r1 - al1 * r0) + wk[W.wb + 3 * k + 2]
-        wk[W.qdd + k] = (wk[W.wg + k] - (wk[W.wu + 3 * k] * w0 + wk[W.wu + 3 * k + 1] * w1 + wk[W.wu + 3 * k + 2] * w2)) / wk[W.wl + k]
+        wk[W.qdd + k] = (wk[W.wg + k] - (wk[W.wu + 3 * k] * w0 + wk[W.wu + 3 * k + 1] * w1
+                                         + wk[W.wu + 3 * k + 2] * w2)) / wk[W.wl + k]
     return Ab0, Ab1, Ab2, al0, al1, al2
 
 

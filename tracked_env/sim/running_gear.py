@@ -10,7 +10,7 @@ import math
 
 from tracked_env.params import PA, PN
 from tracked_env.jit import njit, njit_inline
-from tracked_env.sim.layout import (CM, N_ARMS, N_SIDES, N_WHEELS, OT, ST, W, WN)
+from tracked_env.sim.layout import (CM, N_ARMS, N_SIDES, N_WHEELS, OT, ST, W)
 
 GRAVITY = 9.81
 

@@ -6,7 +6,7 @@ pitch, yaw: We) run through streaming biquad cascades (direct form II transposed
 ``params['iso_sos']`` by ``tracked_env.comfort.iso_sos_block``); the weighted values, their mean square,
 fourth-power sum (VDV) and peak accumulate over the substeps of one kernel call.
 """
-from tracked_env.jit import njit, njit_inline
+from tracked_env.jit import njit
 from tracked_env.params import PA
 from tracked_env.sim.layout import (N_AXES, N_BIQUAD, OT, ST)
 

@@ -9,8 +9,8 @@ import math
 import numpy as np
 
 from tracked_env.params import N_PARAMS, N_SOIL_COLS, PA, VehicleParams, pack_vehicle
-from tracked_env.sim.layout import (CMD, N_ACT, N_ARMS, N_SIDES, N_WHEELS, N_CMD, N_OUT, N_STATE, N_WORK, OUT, STATE, STATUS_DIVERGED, STATUS_OFF_MAP,
-                                    STATUS_STATE_FULL)
+from tracked_env.sim.layout import (CMD, N_ACT, N_ARMS, N_SIDES, N_WHEELS, N_CMD, N_OUT, N_STATE, N_WORK, OUT,
+                                    STATE, STATUS_DIVERGED, STATUS_OFF_MAP, STATUS_STATE_FULL)
 from tracked_env.sim.state import TILE, MultiPassState, tile_grid_shape
 from tracked_env.sim.step import step_batch, step_serial
 

@@ -1,10 +1,8 @@
 """Scalar soil kernels: terrain lookup, Bekker pressure with unload/reload, Janosi-Hanamoto shear."""
 import math
 
-import numpy as np
-
 from tracked_env.params import SC
-from tracked_env.jit import njit, njit_inline
+from tracked_env.jit import njit_inline
 
 
 @njit_inline

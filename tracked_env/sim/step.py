@@ -19,10 +19,11 @@ from tracked_env.jit import njit, njit_parallel
 from tracked_env.params import PA
 from tracked_env.sim.contact import bearing_fractions, contact_summary, node_forces, node_soil
 from tracked_env.sim.driver import drive
-from tracked_env.sim.hull import (heading, hull_accelerations, hull_loads, integrate, solve6,  # noqa: F401
-                                  state_outputs, wheel_positions)
+from tracked_env.sim.hull import (heading, hull_accelerations, hull_loads, integrate, state_outputs,
+                                  wheel_positions)
 from tracked_env.sim.hull_frame import quat_to_rot
-from tracked_env.sim.layout import (FIRST_ACCUMULATOR, N_NODES, N_NODE_ROWS, N_OUT, N_SIDES, N_STATE, N_WHEELS, N_WORK, OT, ST, STATUS_DIVERGED, STATUS_STATE_FULL, W, WN)
+from tracked_env.sim.layout import (FIRST_ACCUMULATOR, N_NODES, N_NODE_ROWS, N_OUT, N_SIDES, N_STATE, N_WHEELS, OT,
+                                    ST, STATUS_DIVERGED, STATUS_STATE_FULL, W, WN)
 from tracked_env.sim.running_gear import GRAVITY, running_gear
 from tracked_env.sim.seat import iso_filters, seat_acceleration
 from tracked_env.sim.track import track_nodes, track_spans, track_tension_forces

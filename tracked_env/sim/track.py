@@ -18,10 +18,11 @@ import math
 
 import numpy as np
 
-from tracked_env.jit import njit, njit_inline
+from tracked_env.jit import njit
 from tracked_env.params import PA
 from tracked_env.sim.hull_frame import add_hull_force_hull_xz
-from tracked_env.sim.layout import (LAST_VERTEX, NODE, NR, N_FRONT, N_INTERIOR, N_PER_SPAN, N_REAR_WRAP, N_SEG, N_SPANS, N_WHEELS, OT, ST, W, WN)
+from tracked_env.sim.layout import (LAST_VERTEX, NODE, NR, N_FRONT, N_INTERIOR, N_PER_SPAN, N_REAR_WRAP, N_SEG,
+                                    N_SPANS, N_WHEELS, OT, ST, W, WN)
 from tracked_env.sim.soil import soil_pressure
 
 N_ROWS = NODE.size
