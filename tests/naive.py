@@ -17,6 +17,19 @@ def soil_pressure(delta, rut, n, keq, ku, rigid):
     return p, dp, branch == "virgin"
 
 
+P_RAMP = 2.0e3   # [Pa] the damping is ramped in over the first 2 kPa of elastic pressure
+
+
+def contact_pressure(delta, rut, n, keq, ku, rigid, damp, ps_prev, dt):
+    """(p, p_static, yields): p = max(0, p_s + min(1, p_s / P_RAMP) damp rate), p_s the elastic-plastic
+    pressure (0 where p_s is 0), rate the elastic sinkage rate (p_s - ps_prev) / (k_u dt) (a pad: k_u = k_eq)."""
+    ps, _dp, yld = soil_pressure(delta, rut, n, keq, ku, rigid)
+    if ps <= 0.0:
+        return 0.0, ps, yld
+    rate = (ps - ps_prev) / ((keq if rigid else ku) * dt)
+    return max(0.0, ps + min(1.0, ps / P_RAMP) * damp * rate), ps, yld
+
+
 def janosi_hanamoto(p, j, c, tan_phi, K):
     return (c + p * tan_phi) * (1 - math.exp(-j / K))
 
@@ -578,12 +591,35 @@ def track_loop(vp, centres, radii, u):
     r4 = radii[4]
     for m, ang in enumerate((math.pi / 6, math.pi / 3)):
         X[26 + m] = np.asarray(centres[4], float) + r4 * np.array([-math.sin(ang), -math.cos(ang)])
-    # half segment lengths: the segment between nodes i and i+1 belongs half to each
+    # half segment lengths: the segment between nodes i and i+1 belongs half to each, except what the wheels'
+    # patches cover: the flat shoe, half a pitch either side of each wheel vertex (nodes 5, 10, ..., 25), which
+    # belongs to the vertex node whatever the spacing
     seg = [seg_front] * 5 + [ds[k] for k in range(4) for _ in range(5)] + [r4 * math.pi / 6] * 2
     for i in range(27):
         hr[i] = 0.5 * seg[i]
         hf[i + 1] = 0.5 * seg[i]
     hr[27] = 0.5 * r4 * math.pi / 6
+    # arc length along the track from node 0 and each vertex's patch on the runs next to it
+    s_at = np.concatenate([[0.0], np.cumsum(seg)])
+    half = 0.5 * vp.shoe_pitch
+    patches = []
+    for w in range(5):
+        v = 5 + 5 * w
+        ahead = min(half, 2.5 * seg[v - 1])
+        behind = min(half, 2.5 * seg[v]) if v < 25 else min(half, seg[v])
+        patches.append((s_at[v] - ahead, s_at[v] + behind, v))
+    for i in range(28):
+        lo_f, hi_f = s_at[i] - hf[i], s_at[i]
+        lo_r, hi_r = s_at[i], s_at[i] + hr[i]
+        for a, b_, v in patches:
+            if i == v:
+                hf[i] = max(hf[i], s_at[i] - a)
+                hr[i] = max(hr[i], b_ - s_at[i])
+                continue
+            # the part of each half inside another node's patch
+            hf[i] -= max(0.0, min(hi_f, b_) - max(lo_f, a))
+            hr[i] -= max(0.0, min(hi_r, b_) - max(lo_r, a))
+        hf[i], hr[i] = max(hf[i], 0.0), max(hr[i], 0.0)
     length = np.hypot(*(verts[0] - bottom))
     for i in range(5, 25):
         length += np.hypot(*(X[i + 1] - X[i]))
@@ -770,7 +806,7 @@ def bearing_fraction(p, delta, delta_down, k_u, rigid, beta):
 
 
 def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, rut, x0, y0, cell, b,
-              delta_prev, dt):
+              ps_prev, dt, v_belt=0.0):
     """Terrain and soil under the 28 track nodes of one side.
 
     ``xz`` (28, 2) node positions, hull (x, z); ``u_normals`` (4, 2) span normals (hull x, z);
@@ -780,8 +816,10 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
     node world z; soil of the nearest grid node; k_eq = (k_c / b + k_phi) * scale on soil, k_phi on a rigid
     surface (the pad penalty); rut bilinear where delta > 0 on soil (0 above the surface or rigid); on a
     rigid surface its unit upward normal; for span interior nodes the derivative of delta along the span
-    normal (d delta / du = grad h . m_xy - m_z, m the normal in the world); pressure = ``soil_pressure``
-    plus damping (d - delta_prev)/dt where it presses, not below 0."""
+    normal (d delta / du = grad h . m_xy - m_z, m the normal in the world); the pressure the belt at the node
+    had a step before: ``ps_prev`` (28,) of the previous substep carried along the belt by |v_belt| dt (linear
+    between the node and its upstream neighbour, the one before it for v_belt >= 0, at most the whole way);
+    pressure ``contact_pressure`` (damping ramped in) and the static ``ps``."""
     R = np.asarray(R, float)
     res = []
     for n in range(28):
@@ -797,7 +835,7 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
         keq = sp.k_phi if sp.rigid else (sp.k_c / b + sp.k_phi) * float(scale[i, j])
         rr = 0.0 if (sp.rigid or d <= 0.0) else bilinear_at(rut, x0, y0, cell, wpt[0], wpt[1])
         r = dict(soil=sk, delta=d, rut=rr, n_exp=sp.n, k_eq=keq, k_u=sp.k_unload, rigid=float(sp.rigid),
-                 damp=sp.damping, coh=sp.c, tan_phi=math.tan(sp.phi), k_shear=sp.K, delta_prev=delta_prev[n])
+                 damp=sp.damping, coh=sp.c, tan_phi=math.tan(sp.phi), k_shear=sp.K)
         gx, gy = bilinear_grad_at(elevation, x0, y0, cell, wpt[0], wpt[1])
         if sp.rigid:
             nrm = np.array([-gx, -gy, 1.0]) / math.sqrt(gx * gx + gy * gy + 1.0)
@@ -806,10 +844,14 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
             k = (n - 5) // 5
             m = R @ np.array([u_normals[k][0], 0.0, u_normals[k][1]])
             r["ddu"] = gx * m[0] + gy * m[1] - m[2]
-        p, dp, yld = soil_pressure(d, rr, sp.n, keq, sp.k_unload, sp.rigid)
-        if p > 0.0:
-            p = max(0.0, p + sp.damping * (d - delta_prev[n]) / dt)
-        r.update(p=p, yld=float(yld), dpdd=dp)
+        up = n - 1 if v_belt >= 0.0 else n + 1
+        pp = ps_prev[n]
+        if 0 <= up < 28:
+            f = min(1.0, abs(v_belt) * dt / math.hypot(xz[n][0] - xz[up][0], xz[n][1] - xz[up][1]))
+            pp = (1.0 - f) * ps_prev[n] + f * ps_prev[up]
+        p, ps, yld = contact_pressure(d, rr, sp.n, keq, sp.k_unload, sp.rigid, sp.damping, pp, dt)
+        r.update(p=p, ps=ps, pl=ps, ps_prev=pp, yld=float(yld),
+                 dpdd=soil_pressure(d, rr, sp.n, keq, sp.k_unload, sp.rigid)[1])
         res.append(r)
     return res
 
@@ -877,8 +919,9 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     * Normal force: on soil p b sum over the two half segments of (bearing length) x (unit normal of that
       segment), i.e. normal to the track; on a rigid surface p A along the surface normal (gnx, gny, gnz).
     * Outputs: thrust += shear . heading; normal_drag -= normal . heading; ground_force += normal + shear;
-      belt_force += shear . t; contact sums over loaded nodes: wsum += bearing length, sink_tot / sink_w
-      the same weighted by delta over the bottom run (nodes 5..25), sink_max the largest delta.
+      belt_force += shear . t; contact sums over loaded nodes: wsum += bearing length, sink_max the largest delta;
+      sink_tot / sink_w: max(delta, 0) weighted by the node length hf + hr over the bottom run's nodes on
+      the map (nodes 5..25), loaded or not.
     * Distribution: a wheel vertex node's normal force to its wheel; a node on the rear wheel's wrap to the
       rear wheel; a front-run node at fraction f of the way from the sprocket bottom to the first wheel
       vertex sends f of its normal force to wheel 0 and 1 - f to the hull at the sprocket bottom (lever
@@ -896,9 +939,9 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     the normal of a segment is taken on the wheels' side as walked front to rear, and when the weighted sum
     points down (a fold in the line) it is turned up: the ground pushes the track up; the hull's lateral
     axis for the lateral slip and shear is the body y axis R e_y (not its horizontal projection); the
-    delta_prev record is the node's delta for every node, also off the map.
+    ps_prev record is the node's lumped elastic-plastic pressure pl for every node, also off the map.
 
-    Returns a dict: ``j`` (28, 2), ``delta_prev`` (28,), ``Fw`` (5, 3) world force increments per wheel of
+    Returns a dict: ``j`` (28, 2), ``ps_prev`` (28,), ``Fw`` (5, 3) world force increments per wheel of
     this side, ``Fh`` (3,), ``Th`` (3,), ``belt_force``, ``wsum``, ``sink_tot``, ``sink_w``, ``sink_max``
     (-inf without a loaded node), ``thrust``, ``normal_drag``, ``ground_force`` (3,), ``full``; and the
     rounding scales ``scale_F`` (sum of |force| [N]), ``scale_T`` (sum of |force| |r| [N m]), ``scale_j``
@@ -918,7 +961,7 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     def world_xz(v):
         return R @ np.array([v[0], 0.0, v[1]])
 
-    res = dict(j=np.zeros((n_nodes, 2)), delta_prev=np.array([nd["delta"] for nd in nodes], float),
+    res = dict(j=np.zeros((n_nodes, 2)), ps_prev=np.array([nd["pl"] for nd in nodes], float),
                Fw=np.zeros((5, 3)), Fh=np.zeros(3), Th=np.zeros(3), belt_force=0.0, wsum=0.0, sink_tot=0.0,
                sink_w=0.0, sink_max=-math.inf, thrust=0.0, normal_drag=0.0, ground_force=np.zeros(3),
                full=False, scale_F=0.0, scale_T=0.0, scale_j=np.zeros(n_nodes))
@@ -934,6 +977,11 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     for k, n in enumerate(walk):
         nd = nodes[n]
         p = nd["p"]
+        if 5 <= n <= 25 and nd["soil"] >= 0:
+            # mean sinkage of the bottom run: positive sinkage over every node's length
+            seg = (nd["hf"] if n > 5 else 0.0) + (nd["hr"] if n < 25 else 0.0)   # the run between the vertices
+            res["sink_tot"] += max(nd["delta"], 0.0) * seg
+            res["sink_w"] += seg
         if nd["soil"] < 0 or (p <= 0.0 and not touched):
             res["j"][n] = 0.0
             continue
@@ -961,16 +1009,14 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
             continue
         # contact sums
         res["wsum"] += lf + lr
-        if 5 <= n <= 25:
-            res["sink_tot"] += nd["delta"] * (lf + lr)
-            res["sink_w"] += lf + lr
         res["sink_max"] = max(res["sink_max"], nd["delta"])
         # multi-pass
         if nd["yld"] > 0.5:
             wpt = pos + R @ body[n]
-            z_plastic = nd["delta"] - p / nd["k_u"]
+            # the elastic-plastic pressure only (damping is kept out of the multi-pass state)
+            z_plastic = nd["delta"] - nd["ps"] / nd["k_u"]
             for i, jj in rut_write_points(wpt[0], wpt[1], lateral, 0.5 * b, x0, y0, cell, nx, ny):
-                if not pool.write_max(i, jj, z_plastic, p):
+                if not pool.write_max(i, jj, z_plastic, nd["ps"]):
                     res["full"] = True
         # shear
         jm = math.hypot(j[0], j[1])

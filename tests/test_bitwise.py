@@ -5,8 +5,9 @@ Each case rolls out the env (a single env through ``gymnasium.make`` and a 64-ve
 resets and autoresets, and hashes (SHA-256) every observation, reward, reward term and flag, and at the end
 the simulator's full state, outputs and multi-pass pools.
 
-The digests were recorded on main before the restructure of issue 11 (commit e577b7a) on this machine kind
-(x86_64, numpy 2.4, numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
+The digests were recorded before the restructure of issue 11 (commit e577b7a) and kept bitwise through it;
+issue 12 (the converged track and contact, dt = 2 ms) changed the physics on purpose and re-recorded them,
+on this machine kind (x86_64, numpy 2.4, numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
 purpose re-records them (``python tests/test_bitwise.py`` prints the current values) and says so.
 """
 from __future__ import annotations
@@ -20,16 +21,16 @@ import pytest
 PRESETS = ("rigid_rough", "sandy_loam", "driving_area", "snow")
 
 EXPECTED = {
-    "single/rigid_rough": "41f3a58041ec2f7a011cdf6e3ef60872b269e0ff53a5434f86ed2f52bdfa1703",
-    "single/sandy_loam": "69d9d3cf3a0416980f962c20155f1ee5896b4ca74620322f1c72c119c48a7f2e",
-    "single/driving_area": "34bac78f2120a9b0fc243874b71343cd4dd9f07f7be7c53d0eb898503ba773f5",
-    "single/snow": "9c7699d9c55bb89ca78d2b785fcbe9e9303d4fe8f8069b448bf2ffda9eb9bbe2",
-    "vector/rigid_rough": "844831407b2187c3f7795834e61b7cb9857082bf26aac5579a34d53e7ca69dd4",
-    "vector/sandy_loam": "550c88f93ff4d643fa58e28cfa94f349dc1869b86d468d5813407e366bcf62ad",
-    "vector/driving_area": "45825e79b523e8fdd2827e990046ffeef25b8b6e16f935b6397e7bd0545e8422",
-    "vector/snow": "f79a840b9d5d99321098748dabf208069ee8bb241b442b81e0cbf0450c16e3f6",
-    "simulator/sandy_loam": "a6aac914816e4850d158c395e7854bb7a62b4a7ef6445d906d4834c0555c2370",
-    "simulator/rigid_obstacles": "020fa21dc04ca807a6be4dccff5682dd4a1b9125c51a5ba8967ba2758e99e3d0",
+    "single/rigid_rough": "a7d7ffe984049a9e5fa3292407335e72fbcc904c39a199e3c07486ec6d57e1f7",
+    "single/sandy_loam": "22a1d2d4fff610d771bee895199b60f66160d13556a8b8bf3db0a4a6809ce153",
+    "single/driving_area": "40f4a05c15a2a969b189e9e560a8b36f28556289647992c2c9ee11155df509ae",
+    "single/snow": "00aab7b636840153e746ad1c712471e11f806de022a3352d8643e7243bf4aaf5",
+    "vector/rigid_rough": "53f91e75b206b503f204b694526101da7e20ab978e50d5882aed40e5e42b9074",
+    "vector/sandy_loam": "864b8d03d489e02a07915fb3eaccfcaa0a63ccdd4d161fb15672c0c353d117ab",
+    "vector/driving_area": "fb9f5b383a701545cd5e1560d53591584014ebcf7e437d85440e21b8bd7d7f11",
+    "vector/snow": "155f30a47a0d7c505174514c9334a05333cc52d875d60a22f1d3088683d71e13",
+    "simulator/sandy_loam": "b613cc76885a2691fe224c5c570fb658a8070bfc981f476a1a50e2385a68f653",
+    "simulator/rigid_obstacles": "43f9edb1e895a5a5ae23219cd0062f4d2bfa00880be2dfb453ff90d07da8f4bc",
 }
 
 

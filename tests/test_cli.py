@@ -21,7 +21,7 @@ def test_validate_prints_the_table(tmp_path):
     r = subprocess.run([sys.executable, "-m", "tracked_env.validate", "--soils", "snow", "--json", str(out)],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert "| snow | static sinkage" in r.stdout and "catenary" in r.stdout
+    assert "| snow | static mean sinkage" in r.stdout and "catenary" in r.stdout
     assert json.loads(out.read_text())["rows"][0]["soil"] == "snow"
 
 

@@ -294,6 +294,10 @@ class VehicleBatch:
             "roll": out[:, L.OT.euler].copy(), "pitch": out[:, L.OT.euler + 1].copy(),
             "actuator_energy": out[:, L.OT.act_energy].copy(), "stop_impulse": out[:, L.OT.stop_impulse].copy(),
             "forward_speed": out[:, L.OT.forward_speed].copy(), "x": st[:, L.ST.pos].copy(), "y": st[:, L.ST.pos + 1].copy(),
+            # the track's span equilibria of this control step: largest residual [N], whether every solve met
+            # the simulator's tolerance (a miss is also status bit STATUS_UNCONVERGED)
+            "span_residual": out[:, L.OT.span_residual].copy(),
+            "span_converged": out[:, L.OT.span_unconverged] == 0.0,
         }
 
 

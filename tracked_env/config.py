@@ -80,7 +80,8 @@ class EnvConfig:
     target_speed: float = _f(5.0, "m/s", 0.0, 20.0, "target forward speed of the pure-pursuit driver")
     episode_seconds: float = _f(30.0, "s", 0.1, 3600.0, "episode length (truncation)")
     control_dt: float = _f(0.02, "s", 1e-4, 1.0, "control step; at least sim_dt and a whole multiple of it")
-    sim_dt: float = _f(1e-3, "s", 1e-4, 3e-3, "simulator step (see README, Integration)")
+    sim_dt: float = _f(2e-3, "s", 1e-4, 3e-3, "simulator step: 2 ms meets the step-convergence targets "
+                                               "(README, Integration; benchmarks/convergence.py)")
     actuator_force_max: float | None = _f(None, "N", 0.0, 1e5, "None: the vehicle's own actuator force limit",
                                           lo_open=True)
     actuator_bandwidth: float | None = _f(None, "Hz", 0.1, 1e3, "None: the vehicle's own actuator bandwidth")

@@ -63,7 +63,7 @@ class TrackedVehicleEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
     def __init__(self, terrain: Any = "mixed_offroad", target_speed: float = 5.0, episode_seconds: float = 30.0,
-                 control_dt: float = 0.02, sim_dt: float = 1e-3, actuator_force_max: float | None = None,
+                 control_dt: float = 0.02, sim_dt: float = 2e-3, actuator_force_max: float | None = None,
                  actuator_bandwidth: float | None = None, reward_weights: dict | None = None,
                  obs_noise: float = 0.0, preview: bool = False, preview_points: int = 10,
                  preview_step_m: float = 0.5, previous_action: bool = False, tilt_limit: float = 0.8,

@@ -22,7 +22,9 @@ _PKG = Path(__file__).resolve().parent                 # tracked_env/
 # the simulator's modules, the parameter packing and every module of the package that defines kernels
 _DEPS = sorted((_PKG / "sim").glob("*.py")) + [_PKG / "params.py"] + sorted(
     p for p in _PKG.glob("*.py") if p.name != "params.py" and "njit" in p.read_text())
-DEPS_HASH = hashlib.sha1(b"".join(p.read_bytes() for p in _DEPS)).hexdigest()
+# the points per span (an environment variable read by sim/layout.py) size the compiled kernels too
+DEPS_HASH = hashlib.sha1(b"".join(p.read_bytes() for p in _DEPS)
+                         + os.environ.get("TRACKED_ENV_SPAN_POINTS", "6").encode()).hexdigest()
 
 
 class _DepsStampMixin:

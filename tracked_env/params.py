@@ -192,6 +192,10 @@ class VehicleParams:
                               "(assumption)", lo_open=True)
     # --- track and contact ----------------------------------------------------------------------------
     track_width: float = _f(0.30, "m", 0.01, 2.0, "b; with the contact length gives 41.9 kN/m^2 (paper)")
+    shoe_pitch: float = _f(0.10, "m", 0.0, 0.5,
+                           "track shoe (link) pitch: the rigid shoe under a road wheel is flat over it, so a wheel "
+                           "presses at least one pitch of track into the soil.  Assumption for the 4.2 t class "
+                           "(the M113's link is 0.152 m, TM 9-2350-261-10); 0: the bare wheel arc")
     track_gauge: float = _f(1.60, "m", 0.2, 10.0, "lateral distance between track centre lines; assumption")
     road_wheel_x: tuple = _f((0.82, 0.41, 0.0, -0.41), "m", -10.0, 10.0,
                              "static x of the 4 small wheel centres; first-to-last vertex 1.64 m contact "
@@ -322,6 +326,7 @@ PARAMS = Layout("params", [
     ("inertia", 3, "kg m^2", "principal hull inertias (roll, pitch, yaw) of a box times inertia_scale"),
     ("m_wheel", N_WHEELS, "kg", "road wheel masses, front to rear (rear: the tensioner wheel)"),
     ("b", 1, "m", "track width"),
+    ("shoe_half", 1, "m", "half the shoe pitch: the flat part of a wheel's contact patch either side of its vertex"),
     ("gauge", 1, "m", "track gauge (centre to centre)"),
     ("wheel_static", 2 * N_WHEELS, "m", "static wheel centres (x, z) [wheel, 2], hull frame"),
     ("wheel_r", N_WHEELS, "m", "wheel radii"),
@@ -425,6 +430,7 @@ def pack_vehicle(vp: VehicleParams, dt: float = 1e-3) -> np.ndarray:
     put("inertia", [s * (w * w + h * h), s * (a * a + h * h), s * (a * a + w * w)])
     put("m_wheel", [vp.mass_road_wheel] * 4 + [vp.mass_rear_wheel])
     put("b", vp.track_width)
+    put("shoe_half", 0.5 * vp.shoe_pitch)
     put("gauge", vp.track_gauge)
     put("wheel_static", g["centres"].ravel())
     put("wheel_r", g["radii"])

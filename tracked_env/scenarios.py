@@ -33,21 +33,42 @@ def _check_seconds(name: str, v: float, lo: float, hi: float) -> float:
     return float(v)
 
 
-def static_settle(soil: "str | SoilParams", vehicle: VehicleParams | None = None, seconds: float = 4.0,
-                  dt: float = 1e-3) -> dict:
-    """The vehicle lowered onto flat homogeneous soil and left to settle (brakes on: speed driver at 0)."""
+C_SETTLE = 1.2e5        # [N s/m] heave damper of the settle (critical for ~800 kN/m and 4.2 t is 1.16e5)
+SETTLE_DROP = 0.2       # [m] the vehicle starts this high, wheels hanging
+SETTLE_LOWER_S = 6.0    # [s] a crane lowers it: its force falls from the weight to zero
+SETTLE_FADE_S = 1.0     # [s] then the heave damper fades out
+
+
+def settle_quasi_static(sim: Simulator, weight: float, x: float = 5.0, y: float = 0.0, env: int = 0) -> None:
+    """Set vehicle ``env`` down on the soil quasi-statically: placed ``SETTLE_DROP`` high, held by a crane
+    whose force falls from the ``weight`` [N] to zero over ``SETTLE_LOWER_S``, with a heave damper that fades
+    out over the next ``SETTLE_FADE_S`` (brakes on: speed driver at 0).  The soil is plastic, so how the
+    vehicle is put down stays in the ruts: a crane force that starts at the weight while the suspension
+    already carries it launches the hull, and the overshoot digs deeper (measured: 15 mm mean sinkage on
+    sandy loam instead of 6.6); lowering over 6 s or 10 s differs by 3 %."""
+    sim.place(env, x=x, y=y, drop=SETTLE_DROP)
+    dt = sim.dt
+    n_low = int(round(SETTLE_LOWER_S / dt))
+    n_fade = int(round(SETTLE_FADE_S / dt))
+    for k in range(n_low + n_fade):
+        f = 1.0 - k / n_low if k < n_low else 0.0
+        c = C_SETTLE if k < n_low else C_SETTLE * (1.0 - (k - n_low + 1) / n_fade)
+        sim.command(env, speed=0.0, lift=weight * f - c * sim.state[env, L.ST.vel + 2])
+        sim.step(n_substeps=1)
+    sim.command(env, speed=0.0)
+
+
+def static_settle(soil: "str | SoilParams", vehicle: VehicleParams | None = None, seconds: float = 2.0,
+                  dt: float = 1e-3, cell_m: float = 0.05) -> dict:
+    """The vehicle set on flat homogeneous soil quasi-statically (``settle_quasi_static``) and left to stand
+    ``seconds`` more (brakes on: speed driver at 0); the figures are means over the last 0.2 s.
+    ``cell_m``: the grid of the soil's memory (the rut under the wheels varies over centimetres: the
+    mesh study uses 0.01 m)."""
     vp = _vehicle(vehicle)
     seconds = _check_seconds("static_settle.seconds", seconds, 0.2, 600.0)
-    terrain = Terrain.flat(get_soil(soil), length_m=20.0, width_m=6.0)
-    sim = Simulator(terrain, vp, dt=dt, n_newton=2)
-    sim.place(x=5.0, y=0.0)
-    # lower the vehicle onto the soil with a crane whose force falls from the weight to zero in 1.5 s
-    weight = vp.mass_total * G
-    n_lower = int(round(1.5 / dt))
-    for k in range(n_lower):
-        sim.command(speed=0.0, lift=weight * (1.0 - (k + 1) / n_lower))
-        sim.step(n_substeps=1)
-    sim.command(speed=0.0)
+    terrain = Terrain.flat(get_soil(soil), length_m=20.0, width_m=6.0, cell_m=cell_m)
+    sim = Simulator(terrain, vp, dt=dt)
+    settle_quasi_static(sim, vp.mass_total * G, x=5.0)
     n = int(round(seconds / dt))
     n_avg = max(1, int(0.2 / dt))
     sim.step(n_substeps=n - n_avg)
@@ -69,6 +90,7 @@ def static_settle(soil: "str | SoilParams", vehicle: VehicleParams | None = None
         "contact_length_sim_m": acc["clen"] / n_avg,
         "track_width_m": vp.track_width,
         "wheel_loads_n": (loads / n_avg).tolist(),
+        "tension_n": float(sim.out[0, L.OT.tension:L.OT.tension + 2].mean()),
         "pitch_rad": float(sim.out[0, L.OT.euler + 1]),
         "diverged": st["diverged"],
     }
@@ -94,7 +116,7 @@ def traction_vs_slip(soil: "str | SoilParams", slips: Sequence[float] = (0.05, 0
     length = speed_mps * seconds + 15.0
     for s in slips:
         terrain = Terrain.flat(get_soil(soil), length_m=length, width_m=6.0)
-        sim = Simulator(terrain, vp, dt=dt, n_newton=2)
+        sim = Simulator(terrain, vp, dt=dt)
         sim.place(x=3.0, speed=speed_mps)
         w = speed_mps / ((1.0 - s) * vp.sprocket_radius)
         sim.command(speed=speed_mps, mode=L.MODE_PRESCRIBED, hold=True, sprocket_speed=w)
@@ -115,7 +137,7 @@ def traction_vs_slip(soil: "str | SoilParams", slips: Sequence[float] = (0.05, 0
 
 
 def towed_resistance(soil: "str | SoilParams", vehicle: VehicleParams | None = None, speed_mps: float = 1.0,
-                     seconds: float = 5.0, dt: float = 1e-3) -> dict:
+                     seconds: float = 5.0, dt: float = 1e-3, cell_m: float = 0.05) -> dict:
     """Motion resistance of the vehicle towed at constant speed with free sprockets.
 
     ``resistance_n``: the towing force; ``compaction_n``: its part from the normal pressure on inclined track
@@ -123,8 +145,8 @@ def towed_resistance(soil: "str | SoilParams", vehicle: VehicleParams | None = N
     vp = _vehicle(vehicle)
     seconds = _check_seconds("towed_resistance.seconds", seconds, 0.5, 600.0)
     length = speed_mps * seconds + 15.0
-    terrain = Terrain.flat(get_soil(soil), length_m=length, width_m=6.0)
-    sim = Simulator(terrain, vp, dt=dt, n_newton=2)
+    terrain = Terrain.flat(get_soil(soil), length_m=length, width_m=6.0, cell_m=cell_m)
+    sim = Simulator(terrain, vp, dt=dt)
     sim.place(x=3.0, speed=speed_mps)
     sim.command(speed=speed_mps, mode=L.MODE_FREE, hold=True)
     n = int(round(seconds / dt))
@@ -139,7 +161,7 @@ def towed_resistance(soil: "str | SoilParams", vehicle: VehicleParams | None = N
     # to 2 m behind the last road wheel's final position)
     y_track = 0.5 * vp.track_gauge
     x_last = float(sim.state[0, L.ST.pos]) + vp.rear_wheel_x - 2.0
-    xs = np.arange(3.0 + 2.0, max(x_last, 5.1), 0.1)
+    xs = np.arange(3.0 + 2.0, max(x_last, 5.1), min(0.1, cell_m))
     rut = float(np.mean([0.5 * (terrain.rut_at(x, y_track) + terrain.rut_at(x, -y_track)) for x in xs]))
     if sim.status()["diverged"]:
         fr = fc = math.nan

@@ -61,7 +61,7 @@ def test_kernel_filters_equal_offline_weighting_of_the_seat_signal():
     from tracked_env.sim import layout as L
     import terrains
     t = terrains.make("rigid_rough", np.random.default_rng(0), length_m=60.0)
-    sim = Simulator(t)
+    sim = Simulator(t, dt=1e-3)                 # compared with the offline weighting at 1 kHz
     sim.place(x=0.0, speed=3.0)
     sim.command(speed=3.0)
     raw, filt = [], []

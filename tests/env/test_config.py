@@ -33,7 +33,7 @@ def test_numeric_fields_carry_unit_and_range_and_describe_prints_them():
 
 @pytest.mark.parametrize("kw, words", [
     (dict(target_speed=21.0), ["TrackedVehicleEnv.target_speed", "[0.0, 20.0]"]),
-    (dict(control_dt=5e-4), ["control_dt", "[0.001, 1.0]"]),
+    (dict(control_dt=5e-4), ["control_dt", "[0.002, 1.0]"]),        # at least sim_dt (2 ms)
     (dict(preview_points=2.0), ["preview_points", "integer in [1, 100]"]),
     (dict(actuator_force_max=math.nan), ["actuator_force_max"]),
     (dict(max_episode_steps=0), ["max_episode_steps", "[1, 1000000000]"]),

@@ -3,7 +3,7 @@
 The kernel is called directly on copies of its arguments, with node blocks taken from the simulator's own
 substep (sandy loam and rigid ground, forward, reverse and turning at 2-5 m/s) and with randomised blocks
 (mixed rigid / soft nodes, gaps, nodes off the map, yielding nodes, a nearly full tile pool).  Every output
-is compared: the side's shear displacement and delta_prev, the wheel and hull forces, the contact sums, the
+is compared: the side's shear displacement and ps_prev, the wheel and hull forces, the contact sums, the
 thrust / normal drag / ground force, and the multi-pass tiles against a dict-based pool.  Everything the
 kernel must not touch is compared bitwise.  Tolerance 1e-10 relative to the sum of the magnitudes of the
 terms of each accumulated quantity (float64 rounding of ~30 terms is ~1e-15 of that).
@@ -76,11 +76,11 @@ def check_node_forces(a, shape):
                             j_old, (gv[0], gv[1], gv[2], int(gv[3]), int(gv[4])), pool)
     # the node block is read only
     assert np.array_equal(nodes, a["nodes"])
-    # state: the side's j and delta_prev, nothing else
+    # state: the side's j and ps_prev, nothing else
     jsl = slice(ST.j + 2 * N_NODES * s, ST.j + 2 * N_NODES * (s + 1))
-    dsl = slice(ST.delta_prev + N_NODES * s, ST.delta_prev + N_NODES * (s + 1))
+    dsl = slice(ST.ps_prev + N_NODES * s, ST.ps_prev + N_NODES * (s + 1))
     _close(st[jsl].reshape(N_NODES, 2), ref["j"], ref["scale_j"][:, None], what="j")
-    assert np.array_equal(st[dsl], ref["delta_prev"])
+    assert np.array_equal(st[dsl], ref["ps_prev"])
     rest = np.ones(N_STATE, bool)
     rest[jsl] = rest[dsl] = False
     assert np.array_equal(st[rest], st0[rest])
@@ -158,8 +158,8 @@ def substep_cases(sim):
         ys = 0.5 * prm[PA.gauge] * (1 if s == 0 else -1)
         T, Tn, Sx, Sz, vx0, vz0 = track.track_nodes(prm, st, s, wk, nodes, out)
         contact.node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, sidx, sscale, table, gv, tmap, trut)
-        contact.bearing_fractions(nodes, vfw, beta)
-        track.track_spans(st, s, Tn, b, nodes, dt, sim.n_newton, wk)
+        contact.bearing_fractions(nodes, vfw, beta, prm[PA.shoe_half])
+        track.track_spans(st, s, Tn, b, nodes, dt, sim.span_tol, sim.span_iter, wk, out, R, ys)
         cases.append(dict(R=R.copy(), st=st.copy(), s=s, ys=ys, b=b, dt=dt, hx=hx, hy=hy, eyhx=eyhx, eyhy=eyhy,
                           Sx=Sx, Sz=Sz, nodes=nodes.copy(), wk=wk.copy(), out=out.copy(), gv=gv, tmap=tmap.copy(),
                           trut=trut.copy(), tpmax=tpmax.copy(), tcount=tcount.copy()))
@@ -176,7 +176,7 @@ def substep_cases(sim):
 
 def _run_sim(soil, speed, yaw, yaw_rate=0.0, n_sub=400, x=None, cell=0.05):
     t = Terrain.flat(soil, length_m=24.0, width_m=12.0, cell_m=cell, origin=(-12.0, -6.0))
-    sim = Simulator(t)
+    sim = Simulator(t, dt=1e-3)      # the cases (substeps, start x) are set for 1 ms
     sim.place(0, x=0.0 if x is None else x, y=0.0, yaw=yaw, speed=speed)
     sim.command(0, speed=speed, yaw_rate=yaw_rate)
     sim.step(None, n_sub)
@@ -257,7 +257,8 @@ def _random_case(rng, full_pool=False):
         col[NR.tan_phi] = rng.uniform(0.3, 0.9)
         col[NR.k_shear] = rng.uniform(0.005, 0.04)
         col[NR.damp] = rng.uniform(0.0, 3e5)
-        col[NR.delta_prev] = rng.uniform(-0.01, 0.05)
+        col[NR.ps_prev] = rng.uniform(0.0, 1e5)
+        col[NR.pl] = rng.uniform(0.0, 1e5)
         if rng.random() < 0.1:                               # off the map (as node_soil leaves it)
             col[[NR.soil, NR.delta, NR.ddu, NR.p, NR.yld, NR.rut, NR.n_exp, NR.k_eq, NR.k_u, NR.rigid,
                  NR.damp, NR.coh, NR.tan_phi, NR.k_shear]] = [-1, -1, -1, 0, 0, 0, 1, 0, 1, 1, 0, 0, 0, 1]
@@ -303,7 +304,7 @@ def _random_case(rng, full_pool=False):
     cap = mp.tiles_used + 1 if full_pool else 64
     tmap, trut, tpmax, tcount = mp.tile_map.copy(), mp.rut[:cap].copy(), mp.p_max[:cap].copy(), mp.count.copy()
     st[ST.j:ST.j + 4 * N_NODES] = rng.normal(size=4 * N_NODES) * 0.03
-    st[ST.delta_prev:ST.delta_prev + 2 * N_NODES] = rng.uniform(-0.01, 0.05, 2 * N_NODES)
+    st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = rng.uniform(0.0, 1e5, 2 * N_NODES)
     st[ST.pos:ST.pos + 3] = pos
     vel = R @ np.array([vb + rng.normal() * 0.5, rng.normal() * 0.3, rng.normal() * 0.1])
     om = rng.normal(size=3) * np.array([0.2, 0.2, 0.5])

@@ -37,7 +37,7 @@ def test_engine_map_limits_the_drive():
 
 
 def test_full_acceleration_does_not_flip_the_vehicle():
-    sim = Simulator(Terrain.flat("rigid", length_m=150))
+    sim = Simulator(Terrain.flat("rigid", length_m=150), dt=1e-3)     # 8 s of the 150 m at 1 ms
     sim.place(x=5.0)
     sim.command(speed=15.0)
     for _ in range(80):

@@ -73,7 +73,7 @@ def test_span_newton_solves_the_discrete_catenary(n_exp):
     u = np.zeros(4)
     nd = node_block(4)
     nd[NR.delta], nd[NR.ddu], nd[NR.rut], nd[NR.n_exp], nd[NR.k_eq], nd[NR.k_u] = delta0, slope, rut, n, keq, ku
-    res = span_newton(u, T, ds, b, nd, 0, 0.0, 30, np.zeros(24))
+    res, _its = span_newton(u, T, ds, b, nd, 0, 0.0, 1e-9, 30, np.zeros(32))
     ref = fsolve(lambda v: naive.catenary_residual(v, T, ds, b, delta0, slope, rut, n, keq, ku), np.full(4, 0.01),
                  xtol=1e-13)
     assert res < 1e-6

@@ -488,18 +488,20 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
         R = np.ascontiguousarray(rot.as_matrix())
         pos = np.array([rng.uniform(-1, 1), rng.uniform(-0.5, 0.5), -vp.ground_z + rng.uniform(-0.04, 0.02)])
         ys = (0.5 if side == 0 else -0.5) * vp.track_gauge
-        dprev = rng.uniform(-0.01, 0.05, (2, N_NODES))
-        st[ST.delta_prev:ST.delta_prev + 2 * N_NODES] = dprev.ravel()
+        dprev = rng.uniform(0.0, 1.5e5, (2, N_NODES))                # the previous substep's pressures [Pa]
+        st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = dprev.ravel()
+        v_belt = float(rng.uniform(-6.0, 6.0))
+        wk[W.v_belt + side] = v_belt
         status = contact.node_soil(R, pos, st, side, ys, b, dt, nodes, wk, elev, sidx, sscale, table, gv,
                                    mp.tile_map, mp.rut)
         assert status == 0
         ref = naive.node_soil(R, pos, ys, xz, normals, elev.astype(np.float64), sidx, sscale, SOILS, rut,
-                              gv[0], gv[1], gv[2], b, dprev[side], dt)
+                              gv[0], gv[1], gv[2], b, dprev[side], dt, v_belt)
         for n, r in enumerate(ref):
             assert r is not None
             col = nodes[:, n]
             assert col[NR.soil] == r["soil"]
-            for key in ("n_exp", "rigid", "damp", "coh", "tan_phi", "k_shear", "delta_prev"):
+            for key in ("n_exp", "rigid", "damp", "coh", "tan_phi", "k_shear", "ps_prev"):
                 _close(col[getattr(NR, key)], r[key], abs(r[key]) + 1e-300)
             _close(col[NR.k_eq], r["k_eq"], r["k_eq"])     # the same float32 scale times the same modulus
             if not r["rigid"]:
@@ -513,6 +515,8 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
             # pressure: delta is the difference of two ~1 m numbers (abs rounding ~2e-16 m)
             p_scale = abs(r["p"]) + (abs(r["dpdd"]) + r["damp"] / dt) * 1e-4
             _close(col[NR.p], r["p"], p_scale)
+            _close(col[NR.ps], r["ps"], abs(r["ps"]) + abs(r["dpdd"]) * 1e-4)
+            _close(col[NR.pl], r["pl"], abs(r["ps"]) + abs(r["dpdd"]) * 1e-4)
             assert col[NR.yld] == r["yld"]
             seen["rigid"] += r["rigid"] > 0 and r["p"] > 0
             seen["soil"] += (not r["rigid"]) and r["p"] > 0
@@ -573,25 +577,35 @@ def test_node_soil_off_the_map_is_flagged_and_carries_no_pressure():
 
 def test_bearing_fractions_against_the_exact_mean_of_the_reload_line():
     rng = np.random.default_rng(1101)
-    seen_partial = seen_gap = 0
+    seen_partial = seen_gap = seen_shoe = 0
     for trial in range(300):
         nodes = np.zeros((N_NODE_ROWS, N_NODES))
         nodes[NR.delta] = rng.uniform(-0.01, 0.05, N_NODES)
         p = rng.uniform(-1e4, 2e5, N_NODES)
         p[rng.random(N_NODES) < 0.2] = 0.0
-        nodes[NR.p] = p
+        nodes[NR.ps] = p                                             # the unloading reads the static pressure
+        nodes[NR.p] = p * rng.uniform(0.5, 1.5, N_NODES)             # not the damped one
         nodes[NR.k_u] = 10 ** rng.uniform(6, 8, N_NODES)
         nodes[NR.rigid] = (rng.random(N_NODES) < 0.15).astype(float)
         nodes[NR.w_front] = nodes[NR.w_rear] = -7.0                  # overwritten everywhere
         vfw = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.0, 3.0))
         beta = float(rng.choice([0.0, 1.0, rng.uniform(0, 1)]))
+        shoe_half = float(rng.choice([0.0, 0.03, 0.05]))
+        nodes[NR.hf] = rng.uniform(0.0, 0.06, N_NODES)
+        nodes[NR.hr] = rng.uniform(0.0, 0.06, N_NODES)
         before = nodes.copy()
-        contact.bearing_fractions(nodes, vfw, beta)
+        contact.bearing_fractions(nodes, vfw, beta, shoe_half)
         for n in range(N_NODES):
             down = n + 1 if vfw >= 0 else n - 1
             if 0 <= down < N_NODES:
                 w = naive.bearing_fraction(p[n], before[NR.delta, n], before[NR.delta, down], before[NR.k_u, n],
                                            before[NR.rigid, n] > 0.5, beta)
+                if 5 <= n <= 25 and n % 5 == 0 and w < 1.0:
+                    # a wheel vertex: its downstream half is its flat shoe for the first shoe_half
+                    h = before[NR.hr, n] if vfw >= 0 else before[NR.hf, n]
+                    flat = min(shoe_half, h)
+                    w = (flat + (h - flat) * w) / h if h > 0 else w
+                    seen_shoe += shoe_half > 0
             else:
                 w = 1.0
             want_front, want_rear = (1.0, w) if vfw >= 0 else (w, 1.0)
@@ -602,4 +616,4 @@ def test_bearing_fractions_against_the_exact_mean_of_the_reload_line():
                 seen_gap += D > p[n] / before[NR.k_u, n]
         others = [r for r in range(N_NODE_ROWS) if r not in (NR.w_front, NR.w_rear)]
         assert np.array_equal(nodes[others], before[others])
-    assert seen_partial > 100 and seen_gap > 30
+    assert seen_partial > 100 and seen_gap > 30 and seen_shoe > 10

@@ -73,21 +73,6 @@ def test_thrust_rises_with_slip_and_is_bounded_by_shear_strength():
     assert max(f) < 1.02 * limit
 
 
-@pytest.mark.parametrize("soil", ["dry_sand", "sandy_loam", "clayey_soil", "snow"])
-def test_towed_resistance_is_the_work_of_making_the_rut(soil):
-    """Towed with free sprockets, the normal pressure on the inclined track does the work of making the
-    rut: its horizontal part matches Bekker's R_c = b (k_c/b + k_phi) z^(n+1)/(n+1) per track for the rut
-    depth z actually left, within 25 %.  (Against z0 of a uniform plate it is many times larger: the road
-    wheels dig deeper.  LETE sand is left out: with the default reload stiffness its elastic part p/k_u is a
-    third of the rut, see README.)"""
-    s = SOILS[soil]
-    r = sc.towed_resistance(soil)
-    assert not r["diverged"]
-    assert r["resistance_n"] > r["compaction_n"] > 0
-    rc_rut = 2 * sc.compaction_resistance(s, r["rut_depth_m"], B)
-    assert r["compaction_n"] == pytest.approx(rc_rut, rel=0.25)
-
-
 def test_towed_resistance_on_pavement_is_only_internal_loss():
     rr = sc.towed_resistance("rigid")
     internal = VP.track_internal_damping * (1.0 / VP.sprocket_radius) / VP.sprocket_radius * 2

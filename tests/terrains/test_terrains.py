@@ -184,7 +184,7 @@ def test_state_kept_across_runs_is_seen_by_the_next_vehicle():
 
 def test_pool_growth_keeps_the_state():
     t = Terrain.flat("sandy_loam", length_m=120)
-    sim = Simulator(t)
+    sim = Simulator(t, dt=1e-3)              # the substep counts below are for 1 ms
     cap0 = sim.trut.shape[1]
     sim.place(x=5.0, speed=4.0)
     sim.command(speed=4.0)

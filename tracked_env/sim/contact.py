@@ -4,7 +4,9 @@ displacement) with the multi-pass update where the soil yields.
 
 Per side the nodes are those of ``tracked_env.sim.track`` (rows ``layout.NODE``, columns front to rear).
 Normal pressure at a node is Bekker's virgin curve ``k_eq delta^n`` or the stiff reload line on the
-vehicle's own multi-pass state (``soil.soil_pressure``), plus soil damping; shear stress follows Janosi and
+vehicle's own multi-pass state (``soil.soil_pressure``), plus soil damping on the belt's own sinkage rate,
+ramped in over the first kPa (``soil.contact_pressure``: continuous in the sinkage, and kept out of the
+multi-pass update); shear stress follows Janosi and
 Hanamoto with the shear displacement ``j`` transported along the belt (Wong: j accumulates from the first
 contact to the rear).
 """
@@ -15,7 +17,7 @@ from tracked_env.sim.hull_frame import add_hull_force, to_world
 from tracked_env.sim.layout import (LAST_VERTEX, NR, N_FRONT, N_NODES, N_SEG, N_WHEELS, OT, ST, STATUS_OFF_MAP,
                                     STATUS_STATE_FULL, W)
 from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_node,
-                                  soil_pressure, soil_row)
+                                  contact_pressure, soil_row)
 from tracked_env.sim.state import tile_bilinear, tile_write_max
 
 
@@ -47,6 +49,9 @@ def _off_map_node(nodes, nidx):
     nodes[NR.delta, nidx] = -1.0
     nodes[NR.ddu, nidx] = -1.0
     nodes[NR.p, nidx] = 0.0
+    nodes[NR.ps, nidx] = 0.0
+    nodes[NR.pl, nidx] = 0.0
+    nodes[NR.ps_prev, nidx] = 0.0
     nodes[NR.yld, nidx] = 0.0
     nodes[NR.rut, nidx] = 0.0
     nodes[NR.n_exp, nidx] = 1.0
@@ -67,13 +72,15 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
     slot's ``elev`` (nx, ny) [m], ``soil_index`` (nx, ny), ``soil_scale`` (nx, ny), ``soil_table`` (n_soils,
     N_SOIL_COLS), grid vector ``gv`` (5,); the vehicle's multi-pass tiles ``tmap``, ``trut``.  Writes the soil
     rows of ``nodes`` (soil, delta, rut, Bekker and shear constants, rigid normal, ddu for span interiors,
-    delta_prev) and the pressure ``p`` at the current sinkage.  Returns the status bits (off the map).
+    ps_prev carried with the belt) and the pressures ``p`` (with damping) and ``ps``
+    (elastic-plastic) at the current sinkage.  ``wk[v_belt]`` must hold the belt speeds; ``st[ps_prev]`` the
+    previous substep's pressures.  Returns the status bits (off the map).
     """
     status = 0
+    vb = wk[W.v_belt + s]
     for nidx in range(N_NODES):
         wx, wy, wz = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
         gi, gj, tx, ty = grid_cell(gv, wx, wy)
-        nodes[NR.delta_prev, nidx] = st[ST.delta_prev + s * N_NODES + nidx]
         if gi < 0:
             status |= STATUS_OFF_MAP
             _off_map_node(nodes, nidx)
@@ -98,44 +105,59 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
         nodes[NR.coh, nidx] = c_
         nodes[NR.tan_phi, nidx] = tp_
         nodes[NR.k_shear, nidx] = K_
-        if rig_:
+        interior = N_SEG < nidx < LAST_VERTEX and (nidx % N_SEG) != 0
+        if rig_ or interior:
             gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
+        if rig_:
             gn = math.sqrt(gx * gx + gy * gy + 1.0)
             nodes[NR.gnx, nidx] = -gx / gn
             nodes[NR.gny, nidx] = -gy / gn
             nodes[NR.gnz, nidx] = 1.0 / gn
-        interior = N_SEG < nidx < LAST_VERTEX and (nidx % N_SEG) != 0
         if interior:
             k = (nidx - N_SEG) // N_SEG
-            if not rig_:
-                gx, gy = bilinear_grad(elev, gi, gj, tx, ty, gv[2])
             mwx = R[0, 0] * wk[W.mx + k] + R[0, 2] * wk[W.mz + k]
             mwy = R[1, 0] * wk[W.mx + k] + R[1, 2] * wk[W.mz + k]
             mwz = R[2, 0] * wk[W.mx + k] + R[2, 2] * wk[W.mz + k]
             nodes[NR.ddu, nidx] = gx * mwx + gy * mwy - mwz
-        p, dpd, yl = soil_pressure(d, rr, n_, keq_, ku_, rig_)
-        if p > 0.0:
-            p += dm_ * (d - nodes[NR.delta_prev, nidx]) / dt
-            if p < 0.0:
-                p = 0.0
+        # the damping needs the elastic-plastic pressure the same piece of belt had a step before: the belt
+        # moves along the track at v_belt relative to the hull-fixed nodes, so that is the previous substep's
+        # pressure carried downstream by v_belt dt (upwind interpolation).  At zero slip the belt rests on the
+        # ground: crossing a rut edge, a soil boundary or a slope moves the nodes, not the belt, and costs no
+        # damping (a hull-fixed rate would see v dh/dx, or a pressure jump over one step)
+        up = nidx - 1 if vb >= 0.0 else nidx + 1
+        pp = st[ST.ps_prev + s * N_NODES + nidx]
+        if 0 <= up < N_NODES:
+            ex = nodes[NR.x, nidx] - nodes[NR.x, up]
+            ez = nodes[NR.z, nidx] - nodes[NR.z, up]
+            el = math.sqrt(ex * ex + ez * ez)
+            f = abs(vb) * dt / el if el > 1e-12 else 1.0
+            if f > 1.0:
+                f = 1.0
+            pp += f * (st[ST.ps_prev + s * N_NODES + up] - pp)
+        nodes[NR.ps_prev, nidx] = pp
+        ku_n = keq_ if rig_ else ku_
+        p, _dpd, ps, yl = contact_pressure(d, rr, n_, keq_, ku_n, rig_, dm_, pp, 1.0 / dt)
         nodes[NR.p, nidx] = p
+        nodes[NR.ps, nidx] = ps
+        nodes[NR.pl, nidx] = ps
         nodes[NR.yld, nidx] = 1.0 if yl else 0.0
     return status
 
 
 @njit
-def bearing_fractions(nodes, vfw, beta):
+def bearing_fractions(nodes, vfw, beta, shoe_half):
     """Which part of each node's track carries pressure: ``w_front``, ``w_rear`` rows of ``nodes``.
 
     In motion the soil just behind a node (downstream) was compacted to that node's depth less the elastic
     p/k_u; where the track rises downstream it unloads along the stiff reload line, so only the first p/k_u
-    of rise carries pressure.  w = mean pressure of that half / node pressure.  At rest (``beta`` = 0, the
-    blend by forward speed ``vfw`` [m/s]) both halves carry the node's pressure.
+    of rise carries pressure.  w = mean pressure of that half / node pressure.  Under a road wheel the first
+    ``shoe_half`` [m] downstream is its flat shoe, at the vertex's depth: that part keeps the pressure.  At
+    rest (``beta`` = 0, the blend by forward speed ``vfw`` [m/s]) both halves carry the node's pressure.
     """
     for nidx in range(N_NODES):
         nodes[NR.w_front, nidx] = 1.0
         nodes[NR.w_rear, nidx] = 1.0
-        p = nodes[NR.p, nidx]
+        p = nodes[NR.ps, nidx]
         if p <= 0.0 or nodes[NR.rigid, nidx] > 0.5 or beta <= 0.0:
             continue
         if vfw >= 0.0:
@@ -151,6 +173,11 @@ def bearing_fractions(nodes, vfw, beta):
         e = p / nodes[NR.k_u, nidx]
         wm = 1.0 - D / (2.0 * e) if D <= e else e / (2.0 * D)
         w = (1.0 - beta) + beta * wm
+        if N_SEG <= nidx <= LAST_VERTEX and nidx % N_SEG == 0:
+            h = nodes[NR.hr, nidx] if vfw >= 0.0 else nodes[NR.hf, nidx]
+            flat = shoe_half if shoe_half < h else h
+            if h > 0.0:
+                w = (flat + (h - flat) * w) / h
         if vfw >= 0.0:
             nodes[NR.w_rear, nidx] = w
         else:
@@ -258,7 +285,15 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
     engaged = False
     for step_i in range(N_NODES):
         nidx = step_i if order_fwd else N_NODES - 1 - step_i
-        st[ST.delta_prev + s * N_NODES + nidx] = nodes[NR.delta, nidx]
+        st[ST.ps_prev + s * N_NODES + nidx] = nodes[NR.pl, nidx]
+        if N_SEG <= nidx <= LAST_VERTEX and nodes[NR.soil, nidx] >= 0.0:
+            # mean sinkage over the bottom run, first to last road wheel vertex (Bekker's plate length): the
+            # sinkage below the original surface (0 where the track is above it) over every node's length,
+            # so the mean does not depend on how many nodes carry pressure
+            seg = (nodes[NR.hf, nidx] if nidx > N_SEG else 0.0) + (nodes[NR.hr, nidx] if nidx < LAST_VERTEX else 0.0)
+            dpos = nodes[NR.delta, nidx] if nodes[NR.delta, nidx] > 0.0 else 0.0
+            wk[W.sink_tot + s] += dpos * seg
+            wk[W.sink_w + s] += seg
         p = nodes[NR.p, nidx]
         if nodes[NR.soil, nidx] < 0.0 or (p <= 0.0 and not engaged):
             # ahead of the first contact (or off the map) the belt carries no shear displacement
@@ -282,16 +317,14 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
             # multi-pass: plastic sinkage = total less the elastic part of the reload line (SCM's rule);
             # the surface springs back by p/k_u only (<= 2 mm at the stiffness used here)
             if nodes[NR.yld, nidx] > 0.5:
+                # the elastic-plastic pressure only: damping is a rate effect, not compaction
+                ps = nodes[NR.ps, nidx]
                 wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
-                zp = nodes[NR.delta, nidx] - p / nodes[NR.k_u, nidx]
-                if not write_rut(tmap, trut, tpmax, tcount, gv, wx, wy, eyhx, eyhy, 0.5 * b, zp, p):
+                zp = nodes[NR.delta, nidx] - ps / nodes[NR.k_u, nidx]
+                if not write_rut(tmap, trut, tpmax, tcount, gv, wx, wy, eyhx, eyhy, 0.5 * b, zp, ps):
                     status |= STATUS_STATE_FULL
             w_len = lf + lr
             wk[W.wsum + s] += w_len
-            if N_SEG <= nidx <= LAST_VERTEX:
-                # mean sinkage over the bottom run, first to last road wheel (Bekker's plate length)
-                wk[W.sink_tot + s] += nodes[NR.delta, nidx] * w_len
-                wk[W.sink_w + s] += w_len
             if nodes[NR.delta, nidx] > wk[W.sink_max + s]:
                 wk[W.sink_max + s] = nodes[NR.delta, nidx]
         # slip velocity of the belt at the node: hull point velocity + belt speed along the tangent

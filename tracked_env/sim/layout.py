@@ -33,9 +33,28 @@ N_ARMS = 4                   # torsion-bar wheels per side
 N_WHEELS_ALL = N_SIDES * N_WHEELS
 N_ACT = N_SIDES * N_ARMS     # actuators, one per torsion-bar station
 N_SPANS = 4                  # catenary spans per side
-N_PER_SPAN = 6               # x_i = i L / 5, i = 0..5
+
+
+def span_points_setting() -> int:
+    """Points per catenary span (the paper's 6: x_i = i L / 5, i = 0..5), from the environment variable
+    ``TRACKED_ENV_SPAN_POINTS`` (default 6; an integer in [3, 48]).  It sizes the state and the compiled
+    kernels, so it is fixed per process: set it before importing ``tracked_env`` (a value other than the
+    last one cached recompiles the kernels, ~20 s).  Used for the mesh-convergence study
+    (``benchmarks/mesh.py``)."""
+    import os
+    raw = os.environ.get("TRACKED_ENV_SPAN_POINTS", "6")
+    try:
+        v = int(raw)
+    except ValueError:
+        v = None
+    if v is None or not 3 <= v <= 48:
+        raise ValueError(f"TRACKED_ENV_SPAN_POINTS = {raw!r} must be an integer in [3, 48] (points per span)")
+    return v
+
+
+N_PER_SPAN = span_points_setting()   # default x_i = i L / 5, i = 0..5
 N_SEG = N_PER_SPAN - 1       # segments per span (and on the straight front run)
-N_INTERIOR = 4               # unknown offsets per span
+N_INTERIOR = N_SEG - 1       # unknown offsets per span
 N_FRONT = N_SEG + 1          # nodes on the straight front run, sprocket bottom to the first wheel vertex
 N_REAR_WRAP = 2              # nodes at 30 and 60 deg behind the rear wheel's lowest point
 N_NODES = N_FRONT + N_SPANS * N_SEG + N_REAR_WRAP   # 28 per side
@@ -100,7 +119,8 @@ STATE = Layout("state", [
     ("time", 1, "s", "simulated time"),
     ("u", N_SIDES * N_SPANS * N_INTERIOR, "m", "catenary offsets [side, span, node] along the span normal"),
     ("j", N_SIDES * N_NODES * 2, "m", "shear displacement [side, node, (along track, lateral)]"),
-    ("delta_prev", N_SIDES * N_NODES, "m", "previous sinkage of each node [side, node]"),
+    ("ps_prev", N_SIDES * N_NODES, "Pa", "elastic-plastic pressure of each node at the previous substep "
+                                         "(the damping's elastic rate) [side, node]"),
     ("iso_z", N_AXES * N_BIQUAD * 2, "-", "ISO 2631 filter states [axis, biquad, 2]"),
 ])
 
@@ -118,7 +138,8 @@ CMD = Layout("cmd", [
 MODE_SPEED_PI, MODE_ENGINE, MODE_PRESCRIBED, MODE_FREE = 0, 1, 2, 3
 
 OUT = Layout("out", [
-    ("status", 1, "-", "bit 0 diverged, bit 1 left the terrain map, bit 2 multi-pass pool full"),
+    ("status", 1, "-", "bit 0 diverged, bit 1 left the terrain map, bit 2 multi-pass pool full, "
+                       "bit 3 a span solve did not converge"),
     ("seat_acc", 3, "m/s^2", "acceleration of the seat point, hull frame, without gravity"),
     ("hull_acc", 3, "m/s^2", "CG acceleration, world"),
     ("alpha", 3, "rad/s^2", "angular acceleration, body"),
@@ -132,7 +153,8 @@ OUT = Layout("out", [
     ("hold_force", 1, "N", "dynamometer force along the heading"),
     ("tension", N_SIDES, "N", "track tension per side"),
     ("contact_length", N_SIDES, "m", "length of track in contact per side"),
-    ("sinkage_mean", N_SIDES, "m", "mean sinkage below the original surface of the contact per side"),
+    ("sinkage_mean", N_SIDES, "m", "mean sinkage below the original surface over the bottom run (first to "
+                                   "last road wheel, 0 where the track is above the surface) per side"),
     ("sinkage_max", N_SIDES, "m", "largest sinkage per side"),
     ("drive_torque", N_SIDES, "N m", "sprocket torque"),
     ("stop_force", 1, "N", "sum of bump/rebound stop forces this step"),
@@ -147,6 +169,9 @@ OUT = Layout("out", [
     ("act_energy", 1, "J", "sum |F v| dt of the actuators over the call"),
     ("stop_impulse", 1, "N s", "sum of stop forces dt over the call"),
     ("call_time", 1, "s", "simulated time of the call"),
+    ("span_residual", 1, "N", "largest residual of a span equilibrium (per node) over the call"),
+    ("span_iters", 1, "-", "Newton iterations of the span solves, summed over spans and substeps"),
+    ("span_unconverged", 1, "-", "span solves that missed the tolerance within the iteration cap"),
 ])
 N_STATE = STATE.size
 N_CMD = CMD.size
@@ -159,13 +184,15 @@ FIRST_ACCUMULATOR = OUT.at.iso_aw   # outputs from here on persist over the subs
 STATUS_DIVERGED = 1
 STATUS_OFF_MAP = 2
 STATUS_STATE_FULL = 4   # the multi-pass state pool was full: some rut writes were dropped (the owner grows it)
+STATUS_UNCONVERGED = 8  # a span equilibrium missed its tolerance within the iteration cap
 
 # rows of the per-node block ``nodes[row, node]`` the kernel fills for each side (N_NODES columns)
 NODE = Layout("node", [
     ("hf", 1, "m", "half length of the segment ahead of the node (toward the sprocket)"),
     ("hr", 1, "m", "half length of the segment behind the node"),
     ("delta", 1, "m", "sinkage below the original surface"),
-    ("p", 1, "Pa", "normal pressure"),
+    ("p", 1, "Pa", "normal pressure (elastic-plastic plus damping)"),
+    ("ps", 1, "Pa", "elastic-plastic (static) pressure: the multi-pass state's and the unloading's"),
     ("yld", 1, "-", "1.0 where the soil yields (virgin loading)"),
     ("soil", 1, "-", "soil index at the node (-1 off the map)"),
     ("ddu", 1, "-", "d sinkage / d catenary offset (negative: lifting the line reduces sinkage)"),
@@ -178,10 +205,16 @@ NODE = Layout("node", [
     ("coh", 1, "Pa", "cohesion c"),
     ("tan_phi", 1, "-", "tangent of the friction angle"),
     ("k_shear", 1, "m", "Janosi-Hanamoto shear deformation modulus K"),
-    ("delta_prev", 1, "m", "sinkage of the previous substep (damping rate)"),
+    ("ps_prev", 1, "Pa", "elastic-plastic pressure the belt at the node had a substep before (the previous "
+                         "substep's, carried along the belt by v_belt dt): the damping's elastic rate"),
+    ("pl", 1, "Pa", "elastic-plastic pressure lumped over the node's bearing halves (span interiors: a clipped "
+                    "half's line mean; else ps): the next substep's ps_prev"),
     ("w_front", 1, "-", "pressure-bearing fraction of the half segment ahead"),
     ("w_rear", 1, "-", "pressure-bearing fraction of the half segment behind"),
     ("w_span", 1, "-", "mean of the two (the catenary's lumped force)"),
+    ("u_max", 1, "m", "span interior: the largest offset, where the node meets a wheel's shoe or arc"),
+    ("d_edge_f", 1, "m", "span interior whose front half a wheel's patch clips: sinkage at the patch's edge"),
+    ("d_edge_r", 1, "m", "the same for the rear half"),
     ("gnx", 1, "-", "rigid surface normal, world x"),
     ("gny", 1, "-", "rigid surface normal, world y"),
     ("gnz", 1, "-", "rigid surface normal, world z"),
@@ -208,9 +241,9 @@ WORK = Layout("work", [
     ("Th", 3, "N m", "body torque on the hull"),
     ("tmp3", 3, "-", "scratch 3-vector"),
     ("u4", N_INTERIOR, "m", "one span's offsets"),
-    ("sink_tot", N_SIDES, "m^2", "sinkage times bearing length over the bottom run"),
+    ("sink_tot", N_SIDES, "m^2", "positive sinkage times node length over the bottom run"),
     ("wsum", N_SIDES, "m", "bearing length"),
-    ("sink_w", N_SIDES, "m", "bearing length of the bottom run"),
+    ("sink_w", N_SIDES, "m", "length of the bottom run (its nodes on the map)"),
     ("sink_max", N_SIDES, "m", "largest sinkage"),
     ("belt_force", N_SIDES, "N", "shear force of the ground along the belt"),
     ("v_belt", N_SIDES, "m/s", "belt speed"),
@@ -232,7 +265,7 @@ WORK = Layout("work", [
     ("wg", N_WHEELS_ALL, "m/s^2", "free path acceleration of each wheel"),
     ("wl", N_WHEELS_ALL, "m/(rad|m)", "|dc/dq|"),
     ("qdd", N_WHEELS_ALL, "rad/s^2 | m/s^2", "wheel coordinate accelerations"),
-    ("scr", 24, "-", "scratch of the span solver"),
+    ("scr", 8 * N_INTERIOR, "-", "scratch of the span solver"),
     ("nodes", NODE.size * N_NODES, "-", "per-node block (NODE rows, N_NODES columns), not zeroed"),
 ])
 W = WORK.at

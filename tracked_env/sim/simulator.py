@@ -10,11 +10,14 @@ import numpy as np
 
 from tracked_env.params import N_PARAMS, N_SOIL_COLS, PA, VehicleParams, pack_vehicle
 from tracked_env.sim.layout import (CMD, N_ACT, N_ARMS, N_SIDES, N_WHEELS, N_CMD, N_OUT, N_STATE, N_WORK, OUT,
-                                    STATE, STATUS_DIVERGED, STATUS_OFF_MAP, STATUS_STATE_FULL)
+                                    STATE, STATUS_DIVERGED, STATUS_OFF_MAP, STATUS_STATE_FULL,
+                                    STATUS_UNCONVERGED)
 from tracked_env.sim.state import TILE, MultiPassState, tile_grid_shape
 from tracked_env.sim.step import step_batch, step_serial
 
-DT_DEFAULT = 1e-3  # [s]; see README "Integration": stable on rigid pavement and on the softest soil
+DT_DEFAULT = 2e-3  # [s]; README "Integration": comfort, sinkage and rut within 5 % of dt = 0.25 ms
+SPAN_TOL = 1.0     # [N] largest residual of a span node's force balance (a node carries ~1 kN under a wheel)
+SPAN_ITER = 30     # iteration cap of the span Newton (converged solves take 0-3; a miss is flagged)
 CHUNK = 200        # substeps per kernel call at most: the tile pools are checked (and grown) between calls
 
 
@@ -120,13 +123,16 @@ class Simulator:
     """
 
     def __init__(self, terrain, vehicle: VehicleParams | list[VehicleParams] | None = None, n_envs: int = 1,
-                 dt: float = DT_DEFAULT, n_newton: int = 1):
+                 dt: float = DT_DEFAULT, span_tol: float = SPAN_TOL, span_iter: int = SPAN_ITER):
         if isinstance(n_envs, bool) or not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
             raise ValueError(f"Simulator.n_envs = {n_envs!r} must be an integer >= 1")
         if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and math.isfinite(dt) and 1e-5 <= dt <= 5e-3):
             raise ValueError(f"Simulator.dt = {dt!r} s is outside the valid range [1e-05, 0.005]")
-        if isinstance(n_newton, bool) or not (isinstance(n_newton, (int, np.integer)) and 0 <= n_newton <= 20):
-            raise ValueError(f"Simulator.n_newton = {n_newton!r} must be an integer in [0, 20]")
+        if isinstance(span_tol, bool) or not (isinstance(span_tol, (int, float, np.floating))
+                                              and math.isfinite(span_tol) and 1e-9 <= span_tol <= 1e4):
+            raise ValueError(f"Simulator.span_tol = {span_tol!r} N is outside the valid range [1e-09, 10000]")
+        if isinstance(span_iter, bool) or not (isinstance(span_iter, (int, np.integer)) and 1 <= span_iter <= 200):
+            raise ValueError(f"Simulator.span_iter = {span_iter!r} must be an integer in [1, 200]")
         if vehicle is None:
             vehicle = VehicleParams()
         vehicles = list(vehicle) if isinstance(vehicle, (list, tuple)) else [vehicle] * n_envs
@@ -138,7 +144,8 @@ class Simulator:
         self.vehicles = list(vehicles)
         self.n_envs = int(n_envs)
         self.dt = float(dt)
-        self.n_newton = int(n_newton)
+        self.span_tol = float(span_tol)
+        self.span_iter = int(span_iter)
         self.params = np.stack([pack_vehicle(v, self.dt) for v in vehicles])
         assert self.params.shape == (n_envs, N_PARAMS)
         self.state = np.zeros((n_envs, N_STATE))
@@ -306,7 +313,8 @@ class Simulator:
             b = self.bank
             summary = fn(self.params[sel], self.state[sel], self._cmd[sel], self.dt, k, b.elev, b.soil_index,
                          b.soil_scale, b.soil_table, b.gv, self.slot[sel], self.tmap[sel], self.trut[sel],
-                         self.tpmax[sel], self.tcount[sel], self.out[sel], self.n_newton, self._work[sel],
+                         self.tpmax[sel], self.tcount[sel], self.out[sel], self.span_tol, self.span_iter,
+                         self._work[sel],
                          self._backup[sel])
             if (summary >> 3) >= self._grow_at:
                 self._grow_state()
@@ -322,10 +330,11 @@ class Simulator:
         raise ValueError(f"unknown field {name!r}; outputs: {sorted(OUT)}, state: {sorted(STATE)}")
 
     def status(self, env: int = 0) -> dict[str, bool]:
-        """diverged, off_map, and state_full (some multi-pass writes were dropped: should never happen)."""
+        """diverged, off_map, state_full (some multi-pass writes were dropped: should never happen) and
+        unconverged (a span equilibrium missed ``span_tol`` within ``span_iter`` iterations)."""
         s = int(self.out[env, OUT.at.status])
         return {"diverged": bool(s & STATUS_DIVERGED), "off_map": bool(s & STATUS_OFF_MAP),
-                "state_full": bool(s & STATUS_STATE_FULL)}
+                "state_full": bool(s & STATUS_STATE_FULL), "unconverged": bool(s & STATUS_UNCONVERGED)}
 
     def command(self, env: int = 0, speed: float = 0.0, yaw_rate: float = 0.0, mode: int = 0,
                 actuators: np.ndarray | None = None, hold: bool = False, sprocket_speed: float = 0.0,

@@ -63,6 +63,52 @@ def soil_pressure(delta, rut, n, keq, ku, rigid):
     return p_reload, ku, False
 
 
+# [Pa] the soil / pad damping is ramped in over the first P_RAMP of elastic pressure, so the contact
+# pressure is continuous (and nondecreasing) in the sinkage: below P_RAMP the law is Hunt-Crossley's
+# p_s (1 + c rate / P_RAMP), above it p_s + c rate.  With damping that switches on at first contact the
+# span equilibrium has no root near the contact boundary and Newton cycles (measured: 12-21 % of span
+# solves on sandy loam); 2 kPa is 5 % of the vehicle's mean ground pressure.
+P_RAMP = 2.0e3
+
+
+@njit_inline
+def contact_pressure(delta, rut, n, keq, ku, rigid, damp, ps_prev, inv_dt):
+    """Contact pressure with damping: (p, dp/d delta, p_static, yields).
+
+    ``p_static`` is the elastic-plastic pressure of ``soil_pressure`` (the only one the multi-pass state
+    sees).  The damping ``damp`` [Pa s/m] is a dashpot in parallel with the soil's elastic spring only (a
+    Kelvin-Voigt element in series with Bekker's plastic flow): it acts on the elastic sinkage rate of the belt,
+    (p_s - ``ps_prev``) / (k_u dt) [m/s] with ``ps_prev`` the elastic-plastic pressure the same piece of belt
+    had a step before (the caller transports it with the belt), which is the full sinkage rate on the reload
+    line and nearly nothing while the soil yields (dp_s / d delta << k_u), so rolling into virgin soil costs
+    no viscous drag; ramped in over P_RAMP.  p = max(0, p_s + min(1, p_s / P_RAMP) damp rate_e): continuous
+    and nondecreasing in delta (Newton on the span equilibrium converges).  ``inv_dt`` = 1 / dt [1/s].
+    """
+    ps, dps, yl = soil_pressure(delta, rut, n, keq, ku, rigid)
+    p, dp = damped_pressure(ps, dps, damp, ps_prev, ku, inv_dt)
+    return p, dp, ps, yl
+
+
+@njit_inline
+def damped_pressure(ps, dps, damp, ps_prev, ku, inv_dt):
+    """The damping of ``contact_pressure`` on an elastic-plastic pressure ``ps`` [Pa] (its derivative
+    ``dps`` [Pa/m]): (p, dp/d delta)."""
+    if ps <= 0.0 or damp == 0.0:
+        return ps, dps
+    rate = (ps - ps_prev) / ku * inv_dt
+    drate = dps / ku * inv_dt
+    if ps < P_RAMP:
+        g = ps / P_RAMP
+        dg = dps / P_RAMP
+    else:
+        g = 1.0
+        dg = 0.0
+    p = ps + g * damp * rate
+    if p <= 0.0:
+        return 0.0, 0.0
+    return p, dps + damp * (dg * rate + g * drate)
+
+
 @njit_inline
 def soil_row(table, k, b):
     """(n, keq, ku, rigid, c, tan_phi, K, damping) of soil k for track width b."""

@@ -23,7 +23,7 @@ from tracked_env.sim.hull import (heading, hull_accelerations, hull_loads, integ
                                   wheel_positions)
 from tracked_env.sim.hull_frame import quat_to_rot
 from tracked_env.sim.layout import (FIRST_ACCUMULATOR, N_NODES, N_NODE_ROWS, N_OUT, N_SIDES, N_STATE, N_WHEELS, OT,
-                                    ST, STATUS_DIVERGED, STATUS_STATE_FULL, W, WN)
+                                    ST, STATUS_DIVERGED, STATUS_STATE_FULL, STATUS_UNCONVERGED, W, WN)
 from tracked_env.sim.running_gear import GRAVITY, running_gear
 from tracked_env.sim.seat import iso_filters, seat_acceleration
 from tracked_env.sim.track import track_nodes, track_spans, track_tension_forces
@@ -33,12 +33,13 @@ V_UNLOAD = 0.05     # [m/s] hull speed above which the downstream half of a node
 
 @njit
 def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
-                     tcount, out, n_newton, wk, backup):
+                     tcount, out, span_tol, span_iter, wk, backup):
     """Advance one vehicle by ``n_sub`` steps of dt [s].
 
     ``prm`` (N_PARAMS,), ``st`` (N_STATE,), ``cmd`` (N_CMD,), ``out`` (N_OUT,) of one vehicle; its terrain
     slot (``elev``, ``soil_index``, ``soil_scale``, ``soil_table``, ``gv``) and multi-pass tiles (``tmap``,
-    ``trut``, ``tpmax``, ``tcount`` (1,)); ``n_newton`` span iterations; ``wk`` work buffer (N_WORK,),
+    ``trut``, ``tpmax``, ``tcount`` (1,)); ``span_tol`` [N] and ``span_iter`` the tolerance and iteration cap
+    of the span equilibria (a miss sets STATUS_UNCONVERGED); ``wk`` work buffer (N_WORK,),
     ``backup`` (N_STATE,).  Status bits in ``out[status]`` are sticky; a diverged vehicle keeps its last
     finite state and is not advanced.  Outputs are those of the last substep, the accumulators (from
     ``iso_aw`` on) sum over the call.  Returns the status bits.
@@ -84,8 +85,9 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
             T, Tn, Sx, Sz, vx0, vz0 = track_nodes(prm, st, s, wk, nodes, out)
             status |= node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale, soil_table,
                                 gv, tmap, trut)
-            bearing_fractions(nodes, vfw, beta)
-            track_spans(st, s, Tn, b, nodes, dt, n_newton, wk)
+            bearing_fractions(nodes, vfw, beta, prm[PA.shoe_half])
+            if track_spans(st, s, Tn, b, nodes, dt, span_tol, span_iter, wk, out, R, ys) > 0:
+                status |= STATUS_UNCONVERGED
             status |= node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv,
                                   tmap, trut, tpmax, tcount, out)
             track_tension_forces(prm, s, T, R, nodes, wk, Sx, Sz, vx0, vz0, ys)
@@ -135,7 +137,7 @@ def _pool_summary(tcount, out):
 
 @njit_parallel
 def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, slot, tmap, trut,
-               tpmax, tcount, out, n_newton, work, backup):
+               tpmax, tcount, out, span_tol, span_iter, work, backup):
     """Advance every vehicle by ``n_sub`` substeps of ``dt``; parallel over vehicles.
 
     ``params`` (n, N_PARAMS), ``state`` (n, N_STATE), ``cmd`` (n, N_CMD), ``out`` (n, N_OUT) float64;
@@ -151,19 +153,19 @@ def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
     for e in numba.prange(n):
         k = slot[e]
         vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev[k], soil_index[k], soil_scale[k],
-                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton,
+                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], span_tol, span_iter,
                          work[e], backup[e])
     return _pool_summary(tcount, out)
 
 
 @njit
 def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, slot, tmap, trut,
-                tpmax, tcount, out, n_newton, work, backup):
+                tpmax, tcount, out, span_tol, span_iter, work, backup):
     """The same as ``step_batch`` on one thread (a batch of one pays no thread-pool overhead)."""
     n = state.shape[0]
     for e in range(n):
         k = slot[e]
         vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev[k], soil_index[k], soil_scale[k],
-                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], n_newton,
+                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], span_tol, span_iter,
                          work[e], backup[e])
     return _pool_summary(tcount, out)

@@ -27,7 +27,7 @@ def discrete_deflection(T: float, L: float, b: float, k: float, h: float, n_iter
     nd[NR.delta] = h
     nd[NR.ddu] = -1.0
     nd[NR.k_eq] = k
-    span_newton(u, T, L / 5.0, b, nd, 0, 0.0, n_iter, np.zeros(24))
+    span_newton(u, T, L / 5.0, b, nd, 0, 0.0, 1e-9, n_iter, np.zeros(32))
     # the line is piecewise linear; its deflection at mid-span is the mean of the two middle offsets
     # (x_2 = 2L/5 and x_3 = 3L/5 straddle L/2), its largest node offset is max(u)
     return float(0.5 * (u[1] + u[2]))

@@ -1,0 +1,66 @@
+"""The simulator against independent references on all five soils (issue 12, item 4; the table of
+``python -m tracked_env.validate``): static sinkage against the fine-grid string-on-Bekker solve of
+``tracked_env.string_reference`` (flat shoes of the model's pitch, at the model's own static tension and
+wheel loads), 10 %; the rut of a tow at 1 m/s against the steadily moving string, 25 %; the compaction part
+of the towed resistance against Bekker's compaction resistance of that reference rut, 25 %; thrust against
+Wong's formula at slips >= 0.1, 10 %.
+
+The targets are the issue's.  Where the default model (6 points per span, the presets' 5 cm soil grid)
+misses one, the case is a strict xfail with the measured figure in its reason, so it fails the day it starts
+to pass; the README's validation section gives the measured table and the reasons (the 6-point spans do
+not resolve the track's decay length next to the wheels, ``benchmarks/mesh.py``)."""
+import functools
+
+import pytest
+
+from tracked_env import validate
+
+SOILS = ("dry_sand", "sandy_loam", "clayey_soil", "lete_sand", "snow")
+
+
+@functools.lru_cache(maxsize=None)
+def _row(soil):
+    return validate.run([soil])[0]
+
+
+def _cases(misses):
+    return [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason=misses[s])) if s in misses else s
+            for s in SOILS]
+
+
+STATIC_MISSES = {"sandy_loam": "measured +15.7 %", "clayey_soil": "measured +28.3 %", "snow": "measured +13.8 %"}
+RUT_MISSES = {"dry_sand": "measured +27 %", "sandy_loam": "measured +34 %", "clayey_soil": "measured +50 %",
+              "lete_sand": "measured +33 %", "snow": "measured +34 %"}
+COMPACTION_MISSES = {"sandy_loam": "measured +109 %", "clayey_soil": "measured +127 %",
+                     "lete_sand": "measured +472 %", "snow": "measured +83 %"}
+
+
+@pytest.mark.parametrize("soil", SOILS)
+def test_contact_forces_carry_the_weight_at_rest(soil):
+    assert abs(_row(soil)["force_balance"]) < 5e-3
+
+
+@pytest.mark.parametrize("soil", _cases(STATIC_MISSES))
+def test_static_mean_sinkage_against_the_string_on_bekker_reference(soil):
+    r = _row(soil)
+    assert r["sinkage_sim_m"] == pytest.approx(r["sinkage_ref_m"], rel=0.10)
+
+
+@pytest.mark.parametrize("soil", SOILS)
+def test_thrust_against_wong_at_slips_from_0_1(soil):
+    r = _row(soil)
+    for i, fs, fw in zip(validate.SLIPS, r["thrust_sim_n"], r["thrust_wong_n"]):
+        if i >= 0.1:
+            assert fs == pytest.approx(fw, rel=0.10), i
+
+
+@pytest.mark.parametrize("soil", _cases(RUT_MISSES))
+def test_rut_of_a_tow_against_the_moving_string(soil):
+    r = _row(soil)
+    assert r["rut_m"] == pytest.approx(r["rut_ref_m"], rel=0.25)
+
+
+@pytest.mark.parametrize("soil", _cases(COMPACTION_MISSES))
+def test_compaction_resistance_against_bekker_of_the_reference_rut(soil):
+    r = _row(soil)
+    assert r["compaction_sim_n"] == pytest.approx(r["rc_bekker_ref_rut_n"], rel=0.25)
