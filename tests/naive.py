@@ -939,7 +939,7 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     the normal of a segment is taken on the wheels' side as walked front to rear, and when the weighted sum
     points down (a fold in the line) it is turned up: the ground pushes the track up; the hull's lateral
     axis for the lateral slip and shear is the body y axis R e_y (not its horizontal projection); the
-    ps_prev record is the node's lumped elastic-plastic pressure pl for every node, also off the map.
+    ps_prev record is the node's elastic-plastic pressure ps for every node, also off the map.
 
     Returns a dict: ``j`` (28, 2), ``ps_prev`` (28,), ``Fw`` (5, 3) world force increments per wheel of
     this side, ``Fh`` (3,), ``Th`` (3,), ``belt_force``, ``wsum``, ``sink_tot``, ``sink_w``, ``sink_max``
@@ -961,7 +961,7 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     def world_xz(v):
         return R @ np.array([v[0], 0.0, v[1]])
 
-    res = dict(j=np.zeros((n_nodes, 2)), ps_prev=np.array([nd["pl"] for nd in nodes], float),
+    res = dict(j=np.zeros((n_nodes, 2)), ps_prev=np.array([nd["ps"] for nd in nodes], float),
                Fw=np.zeros((5, 3)), Fh=np.zeros(3), Th=np.zeros(3), belt_force=0.0, wsum=0.0, sink_tot=0.0,
                sink_w=0.0, sink_max=-math.inf, thrust=0.0, normal_drag=0.0, ground_force=np.zeros(3),
                full=False, scale_F=0.0, scale_T=0.0, scale_j=np.zeros(n_nodes))
@@ -998,7 +998,7 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
             c, j_up = 0.0, np.zeros(2)
         else:
             up = walk[k - 1]
-            ds = nd["hf"] + nodes[up]["hr"] if forward else nd["hr"] + nodes[up]["hf"]
+            ds = math.hypot(*(xz[n] - xz[up]))               # the nodes' spacing
             c = abs(v_belt) / ds if ds > 1e-9 else 0.0
             j_up = res["j"][up]
         # (j - j_old)/dt + c (j - j_up) = slip, solved for j

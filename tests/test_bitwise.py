@@ -21,16 +21,16 @@ import pytest
 PRESETS = ("rigid_rough", "sandy_loam", "driving_area", "snow")
 
 EXPECTED = {
-    "single/rigid_rough": "a7d7ffe984049a9e5fa3292407335e72fbcc904c39a199e3c07486ec6d57e1f7",
-    "single/sandy_loam": "22a1d2d4fff610d771bee895199b60f66160d13556a8b8bf3db0a4a6809ce153",
-    "single/driving_area": "40f4a05c15a2a969b189e9e560a8b36f28556289647992c2c9ee11155df509ae",
-    "single/snow": "00aab7b636840153e746ad1c712471e11f806de022a3352d8643e7243bf4aaf5",
-    "vector/rigid_rough": "53f91e75b206b503f204b694526101da7e20ab978e50d5882aed40e5e42b9074",
-    "vector/sandy_loam": "864b8d03d489e02a07915fb3eaccfcaa0a63ccdd4d161fb15672c0c353d117ab",
-    "vector/driving_area": "fb9f5b383a701545cd5e1560d53591584014ebcf7e437d85440e21b8bd7d7f11",
-    "vector/snow": "155f30a47a0d7c505174514c9334a05333cc52d875d60a22f1d3088683d71e13",
-    "simulator/sandy_loam": "b613cc76885a2691fe224c5c570fb658a8070bfc981f476a1a50e2385a68f653",
-    "simulator/rigid_obstacles": "43f9edb1e895a5a5ae23219cd0062f4d2bfa00880be2dfb453ff90d07da8f4bc",
+    "single/rigid_rough": "6d9b12e887cdcc198a4bd9d24f29035cccdb1b07c4645508aa4d78fe91be1105",
+    "single/sandy_loam": "9790430f2a2e54477ad1718f559a2c3be367512fa2154c4bf8a39202e9def28d",
+    "single/driving_area": "de9ab854830a5f9356eae753081bddaa66d34087d2f0bfc884fe47f1f49dc175",
+    "single/snow": "52771d22b9b65bcf0c5ccbba65b77bacdef3525a56649c71861d2d6188606549",
+    "vector/rigid_rough": "4a3f0d1dd6bfba47eb4314081327549bf7d64db05a2a16a22d396d3ed7de655c",
+    "vector/sandy_loam": "693b8daa052d67a156ad28648a4e0379373b681ee19062426eead3a365fa12e1",
+    "vector/driving_area": "037c32c5da5110cf93ff17227435191c1471844dfd774d10843bca471258468f",
+    "vector/snow": "07e008f4a5a78751c39e00973e303e6ccbe39b55a63ebc459c419a709e62fe11",
+    "simulator/sandy_loam": "c59d7fbae4702c08734edf349998a0de4d104d63df8ed97cc16cba07d1aeeb24",
+    "simulator/rigid_obstacles": "1993227f11361d7f63847f7e66de8e14e476f63ed2e1c57a5ebcfecc2aa83d6b",
 }
 
 

@@ -178,3 +178,111 @@ def test_a_clipped_half_carries_the_mean_pressure_of_the_line_from_the_patch_edg
         num = (track._half_pressure(d + h, de, rut, n_exp, keq, 1e12, False)[0]
                - track._half_pressure(d - h, de, rut, n_exp, keq, 1e12, False)[0]) / (2 * h)
         assert dgot == pytest.approx(num, rel=1e-5)
+
+
+@pytest.mark.parametrize("pitch", [0.05, 0.10, 0.30])
+def test_bearing_lengths_of_the_whole_loop_against_the_reference(pitch):
+    """Front run, spans and the rear wrap (a 0.30 m shoe is longer than the wrap's 30 deg arc)."""
+    from naive import static_wheel_centres, track_loop
+    vp = VehicleParams(shoe_pitch=pitch)
+    prm = pack_vehicle(vp)
+    _, _, st, wk = _static_geometry()
+    nodes = np.zeros((N_NODE_ROWS, N_NODES))
+    track.track_nodes(prm, st, 0, wk, nodes, np.zeros(N_OUT))
+    radii = [vp.wheel_radius] * 4 + [vp.rear_wheel_radius]
+    ref = track_loop(vp, static_wheel_centres(vp), radii, np.zeros((4, 4)))
+    np.testing.assert_allclose(nodes[NR.hf], ref["hf"], atol=1e-14)
+    np.testing.assert_allclose(nodes[NR.hr], ref["hr"], atol=1e-14)
+
+
+@pytest.mark.parametrize("owner", [0, 1])
+def test_the_reaction_goes_to_the_wheel_whose_patch_holds_the_node(owner):
+    _, _, st, wk = _static_geometry()
+    prm = pack_vehicle(VehicleParams(shoe_pitch=0.0))
+    nodes = np.zeros((N_NODE_ROWS, N_NODES))
+    track.track_nodes(prm, st, 0, wk, nodes, np.zeros(N_OUT))
+    k = 2
+    o = N_SEG * (k + 1) + 1
+    c = o + (0 if owner == 0 else N_SEG - 2)            # next to the front wheel, or next to the rear one
+    for col in range(o, o + N_SEG - 1):
+        nodes[NR.delta, col], nodes[NR.ddu, col], nodes[NR.n_exp, col] = 0.05, -1.0, 1.0
+        nodes[NR.k_eq, col], nodes[NR.k_u, col] = 2e6, 1e9
+        nodes[NR.w_front, col] = nodes[NR.w_rear, col] = 1.0
+    nodes[NR.u_max, o:o + N_SEG - 1] = track.U_FREE
+    nodes[NR.u_max, c] = 1e-3
+    nodes[NR.u_owner, c] = float(owner)
+    wk2 = wk.copy()
+    track.track_spans(st, 0, 2000.0, 0.3, nodes, 0.0, 1e-9, 50, wk2, np.zeros(N_OUT), np.eye(3), 0.5)
+    Fw = wk2[W.Fw:W.Fw + 30].reshape(10, 3)
+    loaded = [w for w in range(10) if np.any(Fw[w] != 0.0)]
+    assert loaded == [k + owner]
+    assert Fw[k + owner, 2] > 100.0
+
+
+def test_the_patch_edge_sinkage_is_the_chord_line_at_the_shoe_edge():
+    """Planar ground under a span (sinkage linear along the chord): the sinkage at each wheel's shoe edge
+    that a clipped half starts from is the chord line's at half a pitch from that wheel's vertex."""
+    vp = VehicleParams(shoe_pitch=0.12)                  # clips the halves next to the wheels at 6 points
+    prm = pack_vehicle(vp)
+    _, _, st, wk = _static_geometry()
+    nodes = np.zeros((N_NODE_ROWS, N_NODES))
+    track.track_nodes(prm, st, 0, wk, nodes, np.zeros(N_OUT))
+    a0, g = 0.01, 0.03                                   # sinkage = a0 + g x (hull x) on the chord
+    nodes[NR.delta] = a0 + g * nodes[NR.x]
+    nodes[NR.ddu] = -1.0
+    nodes[NR.k_eq] = 0.0                                 # no pressure: the offsets stay 0
+    nodes[NR.k_u] = 1.0
+    nodes[NR.u_max] = track.U_FREE
+    track.track_spans(st, 0, 2000.0, 0.3, nodes, 0.0, 1e-9, 50, wk.copy(), np.zeros(N_OUT), np.eye(3), 0.5)
+    hp = 0.5 * vp.shoe_pitch
+    seen = 0
+    for k in range(N_SPANS):
+        va, vb = N_SEG * (k + 1), N_SEG * (k + 2)
+        ax, bx = nodes[NR.x, va], nodes[NR.x, vb]
+        L_ = math.hypot(bx - ax, nodes[NR.z, vb] - nodes[NR.z, va])
+        for c in range(va + 1, vb):
+            ds = L_ / N_SEG
+            if nodes[NR.clip, c] in (1.0, 3.0):
+                assert nodes[NR.d_edge_f, c] == pytest.approx(a0 + g * (ax + (bx - ax) * hp / L_), abs=1e-12)
+                seen += 1
+            if nodes[NR.clip, c] >= 2.0:
+                assert nodes[NR.d_edge_r, c] == pytest.approx(a0 + g * (bx + (ax - bx) * hp / L_), abs=1e-12)
+                seen += 1
+    assert seen >= 2 * N_SPANS
+
+
+def test_a_span_with_clipped_halves_is_in_equilibrium_by_an_independent_quadrature():
+    """span_newton with the halves next to both wheels clipped: at the returned offsets every node's force,
+    b (lf p_f + lr p_r) with p_f, p_r the quad mean of the soil law over the clipped half's line (the point
+    pressure over an unclipped half), balances the line's tension within the tolerance."""
+    from scipy.integrate import quad
+    from naive import soil_pressure
+    T, ds, b, n_exp, keq = 6000.0, 0.082, 0.3, 0.7, 1.5e6
+    nd = track.node_block(4)
+    delta = np.array([0.012, 0.006, 0.007, 0.014])
+    nd[NR.delta], nd[NR.ddu], nd[NR.n_exp], nd[NR.k_eq], nd[NR.k_u] = delta, -1.0, n_exp, keq, 1e12
+    hf = np.array([0.032, 0.041, 0.041, 0.041])
+    hr = np.array([0.041, 0.041, 0.041, 0.025])
+    nd[NR.hf], nd[NR.hr] = hf, hr
+    nd[NR.w_front] = nd[NR.w_rear] = 1.0
+    nd[NR.w_span] = (hf + hr) / ds
+    nd[NR.clip] = [1.0, 0.0, 0.0, 2.0]
+    nd[NR.d_edge_f, 0], nd[NR.d_edge_r, 3] = 0.020, 0.022
+    u = np.zeros(4)
+    res, it = track.span_newton(u, T, ds, b, nd, 0, 0.0, 1e-8, 50, np.zeros(32))
+    assert res <= 1e-8
+    d = delta - (u - 0.0)
+
+    def mean_p(de, dn):
+        return quad(lambda t: soil_pressure(de + (dn - de) * t, 0.0, n_exp, keq, 1e12, False)[0], 0.0, 1.0)[0]
+
+    full = np.concatenate([[0.0], u, [0.0]])
+    for i in range(4):
+        pp = soil_pressure(d[i], 0.0, n_exp, keq, 1e12, False)[0]
+        pf = mean_p(0.020, d[i]) if i == 0 else pp
+        pr = mean_p(0.022, d[i]) if i == 3 else pp
+        force = b * (hf[i] * pf + hr[i] * pr)
+        r = T / ds * (full[i] - 2 * full[i + 1] + full[i + 2]) + force
+        assert abs(r) <= 2e-3 * force + 1e-8, (i, r, force)     # the 2-point Gauss rule against quad
+        if i in (0, 3):
+            assert force > 50.0                                     # the clipped nodes are loaded

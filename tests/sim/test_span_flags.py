@@ -60,7 +60,7 @@ def test_the_default_solve_meets_its_tolerance_on_soft_soil_every_substep():
     res, unconv, its = _drive(sim, 3.0)
     assert unconv == 0 and res <= SPAN_TOL
     assert not sim.status()["unconverged"]
-    assert 0.5 < its < 40                      # 8 spans: Newton converges in a few iterations each
+    assert 0.0 < its <= 4 * 8                   # 8 spans: Newton converges in a few iterations each
 
 
 def test_an_unreachable_tolerance_is_flagged_not_hidden():

@@ -113,7 +113,7 @@ def to_block(sp, o=0, n_cols=4, fill=None):
     nd[NR.u_max, c] = np.where(np.isfinite(sp.u_max), sp.u_max, 1e9)     # 1e9: track.U_FREE
     # no half clipped by a wheel's patch (hf = hr = 0: the pressure is the node's own; the clipped halves'
     # line integral is tested in test_patch.py)
-    nd[NR.hf, c] = nd[NR.hr, c] = 0.0
+    nd[NR.hf, c] = nd[NR.hr, c] = nd[NR.clip, c] = 0.0
     return nd
 
 

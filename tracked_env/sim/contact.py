@@ -174,6 +174,8 @@ def bearing_fractions(nodes, vfw, beta, shoe_half):
         wm = 1.0 - D / (2.0 * e) if D <= e else e / (2.0 * D)
         w = (1.0 - beta) + beta * wm
         if N_SEG <= nidx <= LAST_VERTEX and nidx % N_SEG == 0:
+            # downstream by the hull's motion over the ground (vfw), like the unloading itself; the belt's
+            # direction (v_belt) can differ in a pivot turn or at high slip
             h = nodes[NR.hr, nidx] if vfw >= 0.0 else nodes[NR.hf, nidx]
             flat = shoe_half if shoe_half < h else h
             if h > 0.0:
@@ -222,7 +224,10 @@ def _transport_shear(st, jbase, nodes, nidx, order_fwd, vb, dt, sl_long, sl_lat)
     if 0 <= up < N_NODES:
         jl_up = st[jbase + 2 * up]
         jt_up = st[jbase + 2 * up + 1]
-        dsu = nodes[NR.hf, nidx] + nodes[NR.hr, up] if order_fwd else nodes[NR.hr, nidx] + nodes[NR.hf, up]
+        # the spacing of the two nodes (not their bearing halves: under a wheel's shoe a node bears nothing)
+        ex = nodes[NR.x, nidx] - nodes[NR.x, up]
+        ez = nodes[NR.z, nidx] - nodes[NR.z, up]
+        dsu = math.sqrt(ex * ex + ez * ez)
     else:
         jl_up = 0.0
         jt_up = 0.0
@@ -285,7 +290,7 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
     engaged = False
     for step_i in range(N_NODES):
         nidx = step_i if order_fwd else N_NODES - 1 - step_i
-        st[ST.ps_prev + s * N_NODES + nidx] = nodes[NR.pl, nidx]
+        st[ST.ps_prev + s * N_NODES + nidx] = nodes[NR.ps, nidx]
         if N_SEG <= nidx <= LAST_VERTEX and nodes[NR.soil, nidx] >= 0.0:
             # mean sinkage over the bottom run, first to last road wheel vertex (Bekker's plate length): the
             # sinkage below the original surface (0 where the track is above it) over every node's length,

@@ -208,11 +208,14 @@ NODE = Layout("node", [
     ("ps_prev", 1, "Pa", "elastic-plastic pressure the belt at the node had a substep before (the previous "
                          "substep's, carried along the belt by v_belt dt): the damping's elastic rate"),
     ("pl", 1, "Pa", "elastic-plastic pressure lumped over the node's bearing halves (span interiors: a clipped "
-                    "half's line mean; else ps): the next substep's ps_prev"),
+                    "half's line mean; else ps)"),
     ("w_front", 1, "-", "pressure-bearing fraction of the half segment ahead"),
     ("w_rear", 1, "-", "pressure-bearing fraction of the half segment behind"),
     ("w_span", 1, "-", "mean of the two (the catenary's lumped force)"),
     ("u_max", 1, "m", "span interior: the largest offset, where the node meets a wheel's shoe or arc"),
+    ("u_owner", 1, "-", "which wheel sets u_max: 0 the span's front wheel, 1 its rear wheel"),
+    ("clip", 1, "-", "span interior: 1 its front half starts at the front wheel's patch edge, 2 its rear half "
+                     "at the rear wheel's, 3 both (the node itself outside the patch)"),
     ("d_edge_f", 1, "m", "span interior whose front half a wheel's patch clips: sinkage at the patch's edge"),
     ("d_edge_r", 1, "m", "the same for the rear half"),
     ("gnx", 1, "-", "rigid surface normal, world x"),

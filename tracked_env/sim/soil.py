@@ -85,18 +85,18 @@ def contact_pressure(delta, rut, n, keq, ku, rigid, damp, ps_prev, inv_dt):
     and nondecreasing in delta (Newton on the span equilibrium converges).  ``inv_dt`` = 1 / dt [1/s].
     """
     ps, dps, yl = soil_pressure(delta, rut, n, keq, ku, rigid)
-    p, dp = damped_pressure(ps, dps, damp, ps_prev, ku, inv_dt)
+    p, dp = damped_pressure(ps, dps, damp, (ps - ps_prev) / ku * inv_dt, dps / ku * inv_dt)
     return p, dp, ps, yl
 
 
 @njit_inline
-def damped_pressure(ps, dps, damp, ps_prev, ku, inv_dt):
+def damped_pressure(ps, dps, damp, rate, drate):
     """The damping of ``contact_pressure`` on an elastic-plastic pressure ``ps`` [Pa] (its derivative
-    ``dps`` [Pa/m]): (p, dp/d delta)."""
+    ``dps`` [Pa/m]) for the elastic sinkage ``rate`` [m/s] (its derivative ``drate`` [1/s]):
+    (p, dp/d delta).  Nondecreasing in delta for any nondecreasing ps and rate: where the damped value
+    is positive its slope is positive, elsewhere it is 0."""
     if ps <= 0.0 or damp == 0.0:
         return ps, dps
-    rate = (ps - ps_prev) / ku * inv_dt
-    drate = dps / ku * inv_dt
     if ps < P_RAMP:
         g = ps / P_RAMP
         dg = dps / P_RAMP

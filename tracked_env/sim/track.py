@@ -36,6 +36,7 @@ def node_block(n_nodes: int = 4) -> np.ndarray:
     nd[NR.n_exp] = 1.0
     nd[NR.k_u] = 1e18
     nd[NR.u_max] = U_FREE
+    nd[NR.clip] = 0.0
     return nd
 
 
@@ -60,15 +61,15 @@ def _half_pressure(d, de, rut, n_exp, keq, ku, rigid):
 def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg):
     """Residual ``r`` and Jacobian diagonal ``dg`` of one span at the offsets ``u`` (pressure rows of
     ``nodes`` written for these offsets).  A node's lumped force is b ds w_span p, w_span ds its bearing length
-    w_front hf + w_rear hr; p the pressure at the node's sinkage, except that for a half the wheel's patch
-    clips (0 < hf or hr < ds / 2) the track runs from the patch edge (sinkage ``d_edge_f`` / ``d_edge_r``) down
-    to the node and the half's mean pressure over that line is taken (weighted with the other half by their
+    w_front hf + w_rear hr; p the pressure at the node's sinkage, except that for a half that starts at a
+    wheel's patch edge (``clip``) the track runs from the edge (sinkage ``d_edge_f`` / ``d_edge_r``) to the
+    node and the half's mean pressure over that line is taken (an assumption: the tension term keeps the
+    straight vertex-to-node segment) (weighted with the other half by their
     bearing lengths); damping (``soil.damped_pressure``) on that elastic-plastic pressure.
     Returns (sum of r^2 [N^2], max |r| [N])."""
     n = N_INTERIOR
     ss = 0.0
     mx = 0.0
-    half = 0.5 * ds * (1.0 - 1e-9)
     for i in range(n):
         c = o + i
         d = nodes[NR.delta, c] + nodes[NR.ddu, c] * (u[i] - u0[i])
@@ -84,9 +85,10 @@ def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg):
         dpf = dps
         pr = ps
         dpr = dps
-        if 0.0 < nodes[NR.hf, c] < half:
+        cl = nodes[NR.clip, c]
+        if cl == 1.0 or cl == 3.0:
             pf, dpf = _half_pressure(d, nodes[NR.d_edge_f, c], rut, n_exp, keq, ku, rigid)
-        if 0.0 < nodes[NR.hr, c] < half:
+        if cl >= 2.0:
             pr, dpr = _half_pressure(d, nodes[NR.d_edge_r, c], rut, n_exp, keq, ku, rigid)
         lb = lf + lr
         if lb > 0.0:
@@ -96,7 +98,8 @@ def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg):
             pl = ps
             dpl = dps
         damp = nodes[NR.damp, c] if inv_dt > 0.0 else 0.0
-        p, dpdd = damped_pressure(pl, dpl, damp, nodes[NR.ps_prev, c], ku, inv_dt)
+        # the elastic rate from the node's own (point) pressure, as every node stores it for the next substep
+        p, dpdd = damped_pressure(pl, dpl, damp, (ps - nodes[NR.ps_prev, c]) / ku * inv_dt, dps / ku * inv_dt)
         nodes[NR.p, c] = p
         nodes[NR.ps, c] = ps
         nodes[NR.pl, c] = pl
@@ -357,6 +360,7 @@ def track_nodes(prm, st, s, wk, nodes, out):
                 ubb = _under_wheel(px, pz, wk[W.mx + k], wk[W.mz + k], wk[W.cx + base + k + 1],
                                    wk[W.cz + base + k + 1], prm[PA.wheel_r + k + 1], Lc - i * ds <= prm[PA.shoe_half])
                 nodes[NR.u_max, nidx] = ua if ua < ubb else ubb
+                nodes[NR.u_owner, nidx] = 0.0 if ua < ubb else 1.0
             # bearing half lengths: a wheel's patch is its flat shoe, half a pitch either side of the vertex
             # whatever the node spacing; the nodes it covers bear only what lies outside it
             hpk = hp if hp < 0.5 * Lc else 0.5 * Lc
@@ -367,6 +371,13 @@ def track_nodes(prm, st, s, wk, nodes, out):
             else:
                 nodes[NR.hf, nidx] = _bear((i - 0.5) * ds, i * ds, hpk, Lc - hpk)
                 nodes[NR.hr, nidx] = _bear(i * ds, (i + 0.5) * ds, hpk, Lc - hpk)
+                # a half that starts at a patch edge (the node outside that patch, its half reaching into it)
+                cl = 0.0
+                if (i - 0.5) * ds < hpk < i * ds:
+                    cl += 1.0
+                if (N_SEG - i - 0.5) * ds < hpk < (N_SEG - i) * ds:
+                    cl += 2.0
+                nodes[NR.clip, nidx] = cl
     # the wrap round the rear wheel: arc nodes at 30 and 60 deg behind its lowest point
     rear = base + N_WHEELS - 1
     c5x = wk[W.cx + rear]
@@ -443,8 +454,8 @@ def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys):
             nodes[NR.delta, nidx] += nodes[NR.ddu, nidx] * du
             react = scr[N_INTERIOR + i]
             if react > 0.0 and wk[W.u4 + i] >= nodes[NR.u_max, nidx]:
-                # held by the nearer wheel: that wheel, not the hull, takes the reaction
-                w = s * N_WHEELS + k + (1 if 2 * (i + 1) > N_SEG else 0)
+                # held by the wheel whose patch bounds it: that wheel, not the hull, takes the reaction
+                w = s * N_WHEELS + k + (1 if nodes[NR.u_owner, nidx] > 0.5 else 0)
                 fx = react * mx
                 fz = react * mz
                 wk[W.Fw + 3 * w] += R[0, 0] * fx + R[0, 2] * fz
