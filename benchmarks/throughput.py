@@ -265,8 +265,10 @@ def main() -> None:
             rss_n = r.get("rss_after_episode_mb", r["rss_total_mb"])
             rss_b = base.get("rss_after_episode_mb", base["rss_total_mb"])
             r["rss_marginal_per_vehicle_mb"] = (rss_n - rss_b) / (n - min(a.sizes))
-    print(f"terrain {a.terrain}, control step 20 ms (20 kernel substeps of 1 ms), numba threads: "
-          f"{results[1].get('threads', '?') if len(results) > 1 else '?'}")
+    from tracked_env.config import EnvConfig
+    cfg = EnvConfig()
+    print(f"terrain {a.terrain}, control step {1e3 * cfg.control_dt:g} ms ({cfg.n_sub} kernel substeps of "
+          f"{1e3 * cfg.sim_dt:g} ms), numba threads: {results[1].get('threads', '?') if len(results) > 1 else '?'}")
     s = by.get("single", {})
     if "steps_per_s" in s:
         print(f"single env (gymnasium.make): {s['steps_per_s']:8.0f} steps/s steady, "

@@ -203,7 +203,7 @@ def test_the_reaction_goes_to_the_wheel_whose_patch_holds_the_node(owner):
     track.track_nodes(prm, st, 0, wk, nodes, np.zeros(N_OUT))
     k = 2
     o = N_SEG * (k + 1) + 1
-    c = o + (0 if owner == 0 else N_SEG - 2)            # next to the front wheel, or next to the rear one
+    c = o + 1                                            # nearer the front wheel: owner 1 is the far wheel
     for col in range(o, o + N_SEG - 1):
         nodes[NR.delta, col], nodes[NR.ddu, col], nodes[NR.n_exp, col] = 0.05, -1.0, 1.0
         nodes[NR.k_eq, col], nodes[NR.k_u, col] = 2e6, 1e9

@@ -28,11 +28,11 @@ def _cases(misses):
             for s in SOILS]
 
 
-STATIC_MISSES = {"sandy_loam": "measured +15.7 %", "clayey_soil": "measured +28.3 %", "snow": "measured +13.8 %"}
-RUT_MISSES = {"dry_sand": "measured +27 %", "sandy_loam": "measured +34 %", "clayey_soil": "measured +50 %",
-              "lete_sand": "measured +33 %", "snow": "measured +34 %"}
+STATIC_MISSES = {"sandy_loam": "measured +15.7 %", "clayey_soil": "measured +27.8 %", "snow": "measured +13.4 %"}
+RUT_MISSES = {"dry_sand": "measured +27.0 %", "sandy_loam": "measured +33.9 %", "clayey_soil": "measured +49.7 %",
+              "lete_sand": "measured +32.3 %", "snow": "measured +33.6 %"}
 COMPACTION_MISSES = {"sandy_loam": "measured +109 %", "clayey_soil": "measured +127 %",
-                     "lete_sand": "measured +472 %", "snow": "measured +83 %"}
+                     "lete_sand": "measured +475 %", "snow": "measured +84 %"}
 
 
 @pytest.mark.parametrize("soil", SOILS)
