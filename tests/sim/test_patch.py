@@ -241,7 +241,6 @@ def test_the_patch_edge_sinkage_is_the_chord_line_at_the_shoe_edge():
         ax, bx = nodes[NR.x, va], nodes[NR.x, vb]
         L_ = math.hypot(bx - ax, nodes[NR.z, vb] - nodes[NR.z, va])
         for c in range(va + 1, vb):
-            ds = L_ / N_SEG
             if nodes[NR.clip, c] in (1.0, 3.0):
                 assert nodes[NR.d_edge_f, c] == pytest.approx(a0 + g * (ax + (bx - ax) * hp / L_), abs=1e-12)
                 seen += 1
