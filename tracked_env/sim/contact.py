@@ -99,7 +99,8 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
         nodes[NR.rut, nidx] = rr
         nodes[NR.n_exp, nidx] = n_
         nodes[NR.k_eq, nidx] = keq_
-        nodes[NR.k_u, nidx] = keq_ if rig_ else ku_
+        ku_n = keq_ if rig_ else ku_       # a pad's reload line is its penalty
+        nodes[NR.k_u, nidx] = ku_n
         nodes[NR.rigid, nidx] = 1.0 if rig_ else 0.0
         nodes[NR.damp, nidx] = dm_
         nodes[NR.coh, nidx] = c_
@@ -135,7 +136,6 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
                 f = 1.0
             pp += f * (st[ST.ps_prev + s * N_NODES + up] - pp)
         nodes[NR.ps_prev, nidx] = pp
-        ku_n = keq_ if rig_ else ku_
         p, _dpd, ps, yl = contact_pressure(d, rr, n_, keq_, ku_n, rig_, dm_, pp, 1.0 / dt)
         nodes[NR.p, nidx] = p
         nodes[NR.ps, nidx] = ps

@@ -63,13 +63,10 @@ def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg):
     ``nodes`` written for these offsets).  A node's lumped force is b ds w_span p, w_span ds its bearing length
     w_front hf + w_rear hr; p the pressure at the node's sinkage, except that for a half that starts at a
     wheel's patch edge (``clip``) the track runs from the edge (sinkage ``d_edge_f`` / ``d_edge_r``) to the
-    node and the half's mean pressure over that line is taken (an assumption: the tension term keeps the
-    straight vertex-to-node segment) (weighted with the other half by their
-    bearing lengths); damping (``soil.damped_pressure``) on that elastic-plastic pressure.
-    Returns (sum of r^2 [N^2], max |r| [N])."""
+    node and the half's mean pressure over that line is taken, weighted with the other half by their
+    bearing lengths (an assumption: the tension term keeps the straight vertex-to-node segment); damping
+    (``soil.damped_pressure``) on that elastic-plastic pressure."""
     n = N_INTERIOR
-    ss = 0.0
-    mx = 0.0
     for i in range(n):
         c = o + i
         d = nodes[NR.delta, c] + nodes[NR.ddu, c] * (u[i] - u0[i])
@@ -110,10 +107,6 @@ def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg):
         ri = kt * (left - 2.0 * u[i] + right) + wb * p
         r[i] = ri
         dg[i] = -2.0 * kt + wb * dpdd * nodes[NR.ddu, c]
-        ss += ri * ri
-        if abs(ri) > mx:
-            mx = abs(ri)
-    return ss, mx
 
 
 @njit
