@@ -77,6 +77,7 @@ from scipy.signal import welch  # noqa: E402
 
 import tracked_env  # noqa: E402
 from terrains import Terrain, iso8608, make, start_pose  # noqa: E402
+from terrains.terrain import MEMORY_REFINE  # noqa: E402
 from tracked_env import comfort  # noqa: E402
 from tracked_env.params import G, VehicleParams  # noqa: E402
 from tracked_env.sim import layout as L  # noqa: E402
@@ -133,13 +134,22 @@ def solver_label(kw: dict) -> str:
     return "one-iteration span solver (n_newton=1)" if "n_newton" in kw else "unknown solver"
 
 
-def case_terrain(case: str, seed: int, seconds_total: float) -> Terrain:
+def with_memory(t: Terrain, k: int | None) -> Terrain:
+    """The same ground with its soil memory on a grid of ``k`` nodes per elevation cell (None: as built)."""
+    if k is None or k == t.memory_refine:
+        return t
+    return Terrain(t.elevation, t.cell_m, t.soils, soil_index=t.soil_index, origin=t.origin,
+                   soil_scale=t.soil_scale, base_rut=t.base_rut, course=t.course, course_closed=t.course_closed,
+                   name=t.name, memory_refine=k)
+
+
+def case_terrain(case: str, seed: int, seconds_total: float, memory_refine: int | None = None) -> Terrain:
     c = CASES[case]
     rng = np.random.default_rng([CASE_ID[case], int(seed)])
     if c["kind"] == "strip":
         length = c["speed"] * seconds_total + 30.0
-        return iso8608("C", length, 8.0, 0.05, rng, soil=c["soil"])
-    return make(case, rng)
+        return with_memory(iso8608("C", length, 8.0, 0.05, rng, soil=c["soil"]), memory_refine)
+    return with_memory(make(case, rng), memory_refine)
 
 
 # ---- one run ---------------------------------------------------------------------------------------------
@@ -388,17 +398,22 @@ def main(argv=None) -> int:
     ap.add_argument("--span-iter", type=int, default=None, help="convergent solver only: iteration cap")
     ap.add_argument("--json", default=None, help="write every run and the aggregates to this file")
     ap.add_argument("--quick", action="store_true", help="one seed, 6 s per run")
+    ap.add_argument("--memory-refine", type=int, default=None,
+                    help="the soil memory's grid: nodes per 5 cm elevation cell (its mesh convergence; default: "
+                         "the terrains' own, terrains.MEMORY_REFINE)")
     a = ap.parse_args(argv)
     if a.quick:
         a.seeds, a.seconds = 1, 6.0
-    if a.seeds < 1 or not (a.seconds > 1.5) or a.discard < 0:
-        ap.error("--seeds >= 1, --seconds > 1.5, --discard >= 0")
+    if a.seeds < 1 or not (a.seconds > 1.5) or a.discard < 0 or not (a.memory_refine is None
+                                                                       or 1 <= a.memory_refine <= 8):
+        ap.error("--seeds >= 1, --seconds > 1.5, --discard >= 0, 1 <= --memory-refine <= 8")
     dts = sorted({float(d) for d in a.dts}, reverse=True)
     kw = solver_kwargs(a.span_tol, a.span_iter)
     t_start = time.perf_counter()
     print(f"# Step-size convergence ({solver_label(kw)})\n")
     print(f"code: {os.path.dirname(os.path.dirname(tracked_env.__file__))}; span fields in OUT: {HAS_SPAN}; "
-          f"{a.seeds} seed(s), {a.discard:g} s discarded + {a.seconds:g} s evaluated per run; "
+          f"memory grid {5.0 / (a.memory_refine or MEMORY_REFINE):g} cm; {a.seeds} seed(s), "
+          f"{a.discard:g} s discarded + {a.seconds:g} s evaluated per run; "
           f"dts {[f'{1e3 * d:g} ms' for d in dts]}\n", flush=True)
     report = {"solver": solver_label(kw), "solver_kwargs": kw, "has_span_fields": HAS_SPAN, "seeds": a.seeds,
               "seconds": a.seconds, "discard": a.discard, "dts": dts, "cases": {}}
@@ -406,7 +421,7 @@ def main(argv=None) -> int:
         t_case = time.perf_counter()
         runs_by_dt = {dt: [] for dt in dts}
         for s in range(a.seeds):
-            terrain = case_terrain(case, s, a.discard + a.seconds)
+            terrain = case_terrain(case, s, a.discard + a.seconds, a.memory_refine)
             for dt in dts:
                 r = run_one(case, terrain, dt, a.seconds, a.discard, kw)
                 r["seed"] = s

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from tracked_env.params import SoilParams
-from terrains.terrain import Terrain
+from terrains.terrain import MEMORY_REFINE, Terrain
 
 FORMAT = "tracked-env-terrain"
 VERSION = 1
@@ -33,7 +33,7 @@ def save(terrain: Terrain, path: "str | os.PathLike") -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"terrain file {str(path)!r} must end in .npz")
     meta = {"format": FORMAT, "version": VERSION, "cell_m": terrain.cell_m, "origin": list(terrain.origin),
-            "name": terrain.name, "course_closed": terrain.course_closed,
+            "name": terrain.name, "course_closed": terrain.course_closed, "memory_refine": terrain.memory_refine,
             "soils": [_soil_to_dict(s) for s in terrain.soils]}
     arrays = {"elevation": terrain.elevation, "soil_index": terrain.soil_index, "soil_scale": terrain.soil_scale,
               "meta": np.array(json.dumps(meta))}
@@ -68,7 +68,8 @@ def load(path: "str | os.PathLike") -> Terrain:
     soils = [SoilParams(**s) for s in meta["soils"]]
     return Terrain(data["elevation"], meta["cell_m"], soils, soil_index=data["soil_index"],
                    origin=tuple(meta["origin"]), soil_scale=data["soil_scale"], base_rut=data.get("base_rut"),
-                   course=data.get("course"), course_closed=meta["course_closed"], name=meta["name"])
+                   course=data.get("course"), course_closed=meta["course_closed"], name=meta["name"],
+                   memory_refine=int(meta.get("memory_refine", MEMORY_REFINE)))
 
 
 def read_asc(path: "str | os.PathLike") -> tuple[np.ndarray, float, tuple[float, float]]:

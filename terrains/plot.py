@@ -33,7 +33,10 @@ def plot_terrain(terrain: Terrain, path: "str | Path", state: MultiPassState | N
                       vmin=-0.5, vmax=n - 0.5, interpolation="nearest")
     cb = fig.colorbar(im, ax=ax[1], ticks=range(n))
     cb.ax.set_yticklabels([s.name for s in terrain.soils])
-    # rut: max over each decimation block so thin ruts stay visible
+    # rut (on the memory grid, ``memory_refine`` nodes per cell): max over each decimation block so thin ruts
+    # stay visible
+    sx *= terrain.memory_refine
+    sy *= terrain.memory_refine
     nxr, nyr = (rut.shape[0] // sx) * sx, (rut.shape[1] // sy) * sy
     rb = rut[:nxr, :nyr].reshape(nxr // sx, sx, nyr // sy, sy).max(axis=(1, 3))
     im = ax[2].imshow(1e3 * rb.T, origin="lower", extent=ext, aspect="auto", cmap="magma_r")

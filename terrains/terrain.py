@@ -7,8 +7,12 @@ The grid is node-based: ``elevation[i, j]`` is the height at ``x = x0 + i * cell
 the env ends the episode) instead of clamping or raising an index error.
 
 The base grids are read-only and shared by every vehicle on the terrain.  The multi-pass state
-(``MultiPassState``: plastic sinkage and largest pressure per node) is tiled: only the 32 x 32-node tiles a
-vehicle has deformed hold memory.  ``Terrain.state`` is the state of the terrain's own vehicle (vehicle 0 of
+(``MultiPassState``: plastic sinkage and residual shear displacement per node) is tiled: only the
+32 x 32-node tiles a vehicle has deformed hold memory.  It lives on a finer grid than the elevation, the
+*memory grid*: the same origin and extent, ``memory_refine`` (default ``MEMORY_REFINE`` = 4) nodes per
+elevation cell, because the ride on soft soil depends on how finely the ruts are remembered:
+``benchmarks/convergence.py --refine`` shows the comfort metrics on sandy loam 10 % low with the memory on
+the 5 cm elevation grid and within 0.5 % of a 6 mm memory at 1.25 cm.  ``Terrain.state`` is the state of the terrain's own vehicle (vehicle 0 of
 a ``Simulator``); keep it for the next run (multi-pass across runs), ``copy()`` it, or ``reset_state()``
 to the terrain's base state (virgin soil plus any ruts the terrain came with).
 """
@@ -19,10 +23,9 @@ import math
 import numpy as np
 
 from tracked_env.params import SoilParams, pack_soil
-from tracked_env.sim.state import MultiPassState  # noqa: F401  (re-exported: the tile format is the simulator's)
+from tracked_env.sim.state import MEMORY_REFINE, N_GRID, MultiPassState, memory_grid_shape  # noqa: F401  (re-exported)
 from terrains.soils import get_soil
 
-N_GRID = 5  # grid vector: x0, y0, cell, nx, ny
 
 
 def _as_float_grid(name: str, arr) -> np.ndarray:
@@ -54,8 +57,14 @@ class Terrain:
     def __init__(self, elevation: np.ndarray, cell_m: float, soils: "list[SoilParams | str]",
                  soil_index: np.ndarray | None = None, origin: tuple[float, float] = (0.0, 0.0),
                  soil_scale: np.ndarray | None = None, base_rut: np.ndarray | None = None,
-                 course: np.ndarray | None = None, course_closed: bool = False, name: str = "terrain"):
+                 course: np.ndarray | None = None, course_closed: bool = False, name: str = "terrain",
+                 memory_refine: int = MEMORY_REFINE):
         elevation = _as_float_grid("elevation", elevation)
+        if isinstance(memory_refine, bool) or not isinstance(memory_refine, (int, np.integer)) \
+                or not 1 <= memory_refine <= 8:
+            raise ValueError(f"Terrain.memory_refine = {memory_refine!r} must be an integer in [1, 8] (memory grid "
+                             "nodes per elevation cell)")
+        self.memory_refine = int(memory_refine)
         if elevation.ndim != 2 or elevation.shape[0] < 2 or elevation.shape[1] < 2:
             raise ValueError(f"Terrain.elevation must be a 2-D array of at least 2x2 nodes, got shape "
                              f"{elevation.shape}")
@@ -123,19 +132,50 @@ class Terrain:
         self.state = self.base_state.copy()
 
     def _make_base_state(self) -> MultiPassState:
-        st = MultiPassState.zeros(self.shape, 16)
+        st = MultiPassState.zeros(self.memory_shape, 16)
         if self.base_rut is not None and np.any(self.base_rut > 0):
-            need = st.tiles_needed(self.base_rut)
-            st = MultiPassState.zeros(self.shape, max(16, need))
             # an old rut is compacted soil: the reload line follows from its depth (Wong's law on the virgin
-            # curve, ``sim.soil``); rigid ground keeps no rut; it carries no shear memory
+            # curve, ``sim.soil``); rigid ground keeps no rut; it carries no shear memory.  On the memory
+            # grid: the elevation grid's bilinear rut sampled at the memory nodes (the same surface), rigid
+            # where the nearest elevation node is
             soft = np.zeros(self.shape, bool)
             for k, s in enumerate(self.soils):
                 if not s.rigid:
                     soft |= self.soil_index == k
-            rut = np.where(soft, self.base_rut, 0.0)
+            rut = self.to_memory_grid(np.where(soft, self.base_rut, 0.0))
+            rut = np.where(self.to_memory_grid(soft.astype(np.float64), nearest=True) > 0.5, rut, 0.0)
+            need = st.tiles_needed(rut)
+            st = MultiPassState.zeros(self.memory_shape, max(16, need))
             st.write_dense(rut.astype(np.float32))
         return st
+
+    @property
+    def memory_shape(self) -> tuple[int, int]:
+        """The memory grid's nodes (nx, ny): ``memory_refine`` per elevation cell, the same extent."""
+        return memory_grid_shape(*self.shape, self.memory_refine)
+
+    @property
+    def memory_cell_m(self) -> float:
+        return self.cell_m / self.memory_refine
+
+    def to_memory_grid(self, grid: np.ndarray, nearest: bool = False) -> np.ndarray:
+        """An elevation-grid field at the memory grid's nodes: bilinear (the surface the kernels read, which
+        the finer grid reproduces exactly), or the nearest elevation node's value."""
+        k = self.memory_refine
+        g = np.asarray(grid, dtype=np.float64)
+        if k == 1:
+            return g.copy()
+        nx, ny = g.shape
+        fx = np.arange((nx - 1) * k + 1) / k
+        fy = np.arange((ny - 1) * k + 1) / k
+        if nearest:
+            return g[np.ix_(np.floor(fx + 0.5).astype(int), np.floor(fy + 0.5).astype(int))]
+        i0 = np.minimum(np.floor(fx).astype(int), nx - 2)
+        j0 = np.minimum(np.floor(fy).astype(int), ny - 2)
+        tx = (fx - i0)[:, None]
+        ty = (fy - j0)[None, :]
+        return ((1 - tx) * (1 - ty) * g[i0][:, j0] + tx * (1 - ty) * g[i0 + 1][:, j0]
+                + (1 - tx) * ty * g[i0][:, j0 + 1] + tx * ty * g[i0 + 1][:, j0 + 1])
 
     # geometry ---------------------------------------------------------------------------------------
     @property
@@ -160,11 +200,17 @@ class Terrain:
         return bool(x0 <= x <= x1 and y0 <= y <= y1)
 
     def grid_vector(self) -> np.ndarray:
+        """x0, y0, cell, nx, ny of the elevation grid, then cell, nx, ny of the memory grid (``N_GRID``)."""
         nx, ny = self.shape
-        return np.array([self.origin[0], self.origin[1], self.cell_m, nx, ny], dtype=np.float64)
+        mx, my = self.memory_shape
+        return np.array([self.origin[0], self.origin[1], self.cell_m, nx, ny, self.memory_cell_m, mx, my],
+                        dtype=np.float64)
 
-    def _cell(self, x: float, y: float):
-        x0, y0, cell, nx, ny = self.grid_vector()
+    def _cell(self, x: float, y: float, memory: bool = False):
+        x0, y0, cell, nx, ny = self.grid_vector()[:5]
+        if memory:
+            cell = self.memory_cell_m
+            nx, ny = self.memory_shape
         fx, fy = (x - x0) / cell, (y - y0) / cell
         if not (0 <= fx <= nx - 1 and 0 <= fy <= ny - 1):
             raise ValueError(f"Terrain: point ({x}, {y}) is off the map, bounds {self.bounds}")
@@ -179,9 +225,9 @@ class Terrain:
                      + (1 - tx) * ty * float(g[i, j + 1]) + tx * ty * float(g[i + 1, j + 1]))
 
     def rut_at(self, x: float, y: float, state: MultiPassState | None = None) -> float:
-        """Plastic sinkage of ``state`` (default: the terrain's) at (x, y), bilinear [m]."""
+        """Plastic sinkage of ``state`` (default: the terrain's) at (x, y), bilinear on the memory grid [m]."""
         st = self.state if state is None else state
-        i, j, tx, ty = self._cell(x, y)
+        i, j, tx, ty = self._cell(x, y, memory=True)
         v = st.value
         return float((1 - tx) * (1 - ty) * v(i, j) + tx * (1 - ty) * v(i + 1, j)
                      + (1 - tx) * ty * v(i, j + 1) + tx * ty * v(i + 1, j + 1))

@@ -345,10 +345,13 @@ def base_observation(vz, roll, pitch, roll_rate, pitch_rate, seat_acc, forward_s
     return np.array(o)
 
 
-def preview(x, y, z_cg, yaw, ground_z, x_first, gauge, n_points, step_m, elevation, rut, x0, y0, cell):
+def preview(x, y, z_cg, yaw, ground_z, x_first, gauge, n_points, step_m, elevation, rut, x0, y0, cell,
+            rut_cell=None):
     """Surface height (original less the rut) ahead of the left (+y) and right track, relative to the hull's
     ground line (z_cg + ground_z), at the points x_first + (i+1) step_m ahead of the CG along the heading;
-    0 off the map.  Returns (2 n_points,): left points then right."""
+    0 off the map.  ``rut`` on its own grid of ``rut_cell`` [m] (default ``cell``), the same origin.
+    Returns (2 n_points,): left points then right."""
+    rut_cell = cell if rut_cell is None else rut_cell
     res = []
     ex, ey = math.cos(yaw), math.sin(yaw)              # heading
     lx, ly = -math.sin(yaw), math.cos(yaw)             # left
@@ -358,7 +361,7 @@ def preview(x, y, z_cg, yaw, ground_z, x_first, gauge, n_points, step_m, elevati
             px = x + d * ex + side * 0.5 * gauge * lx
             py = y + d * ey + side * 0.5 * gauge * ly
             h = bilinear_at(elevation, x0, y0, cell, px, py)
-            res.append(0.0 if h is None else h - bilinear_at(rut, x0, y0, cell, px, py) - (z_cg + ground_z))
+            res.append(0.0 if h is None else h - bilinear_at(rut, x0, y0, rut_cell, px, py) - (z_cg + ground_z))
     return np.array(res)
 
 
@@ -877,7 +880,7 @@ def bearing_fraction(p, delta, delta_down, k_u, rigid, beta):
 
 
 def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, rut, x0, y0, cell, b,
-              ps_prev, dt, v_belt=0.0):
+              ps_prev, dt, v_belt=0.0, rut_cell=None, carry=None, v_ground=0.0):
     """Terrain and soil under the 28 track nodes of one side.
 
     ``xz`` (28, 2) node positions, hull (x, z); ``u_normals`` (4, 2) span normals (hull x, z);
@@ -890,8 +893,18 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
     normal (d delta / du = grad h . m_xy - m_z, m the normal in the world); the pressure the belt at the node
     had a step before: ``ps_prev`` (28,) of the previous substep carried along the belt by |v_belt| dt (linear
     between the node and its upstream neighbour, the one before it for v_belt >= 0, at most the whole way);
-    pressure ``contact_pressure`` (damping ramped in) and the static ``ps``."""
+    pressure ``contact_pressure`` (damping ramped in) and the static ``ps``.
+
+    The rut: ``rut`` is on its own grid of ``rut_cell`` [m] (the memory grid; default ``cell``, the same
+    origin).  ``carry`` (28,) the rut record each node left a step before, carried with the ground under the
+    hull-fixed nodes by the hull's speed over it ``v_ground`` [m/s] (along the heading): rut_cr = carry[n] +
+    f (carry[up] - carry[n]), up the node before it (n - 1) for v_ground >= 0, after it otherwise, f =
+    min(1, |v_ground| dt / |x_n - x_up|) (hull x); the chain's upstream end node has no upstream neighbour:
+    (1 - f) carry[n] with the spacing to its one neighbour (fresh soil entering); 0 on rigid ground.  The
+    node's rut is the larger of the grid's and rut_cr where delta > 0 on soil."""
     R = np.asarray(R, float)
+    rut_cell = cell if rut_cell is None else rut_cell
+    carry = np.zeros(28) if carry is None else np.asarray(carry, float)
     res = []
     for n in range(28):
         wpt = np.asarray(pos, float) + R @ np.array([xz[n][0], y_side, xz[n][1]])
@@ -904,7 +917,15 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
         sp = soils[sk]
         d = h - wpt[2]
         keq = sp.k_phi if sp.rigid else (sp.k_c / b + sp.k_phi) * float(scale[i, j])
-        rr = 0.0 if (sp.rigid or d <= 0.0) else bilinear_at(rut, x0, y0, cell, wpt[0], wpt[1])
+        up = n - 1 if v_ground >= 0.0 else n + 1
+        if 0 <= up < 28:
+            f = min(1.0, abs(v_ground) * dt / abs(xz[n][0] - xz[up][0]))
+            cr = carry[n] + f * (carry[up] - carry[n])
+        else:
+            other = n + 1 if up < 0 else n - 1
+            cr = (1.0 - min(1.0, abs(v_ground) * dt / abs(xz[n][0] - xz[other][0]))) * carry[n]
+        cr = 0.0 if sp.rigid else cr
+        rr = 0.0 if (sp.rigid or d <= 0.0) else max(bilinear_at(rut, x0, y0, rut_cell, wpt[0], wpt[1]), cr)
         # Wong's reload line: k_u = k_0 + A_u z_u with z_u from the rut (a pad: its penalty); a node above its
         # rut (no pressure now) takes the line's stiffness at the rut's depth, k_0 + A_u rut
         if sp.rigid:
@@ -913,7 +934,7 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
             ku = reload_stiffness(rr, sp.n, keq, sp.k_unload, sp.A_u)
         else:
             ku = sp.k_unload + sp.A_u * rr
-        r = dict(soil=sk, delta=d, rut=rr, n_exp=sp.n, k_eq=keq, k_u=ku, rigid=float(sp.rigid),
+        r = dict(soil=sk, delta=d, rut=rr, rut_cr=cr, n_exp=sp.n, k_eq=keq, k_u=ku, rigid=float(sp.rigid),
                  damp=sp.damping, coh=sp.c, tan_phi=math.tan(sp.phi), k_shear=sp.K,
                  k_u0=keq if sp.rigid else sp.k_unload, a_u=0.0 if sp.rigid else sp.A_u,
                  j_rep=0.0 if sp.rigid else sp.shear_reload)
@@ -1015,7 +1036,11 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
       line) is written with max semantics at
       ``rut_write_points`` (half width b / 2) of the node's world point (the second record, 0, leaves the
       shear memory as it is).  A write into a tile the full pool cannot allocate is dropped and reported
-      (``full``).
+      (``full``).  Faster than a memory cell per step (|v| dt >= the memory cell, v the hull's speed over the
+      ground along the heading), the same value also at the points 1, 2, ... memory cells behind the node
+      (against the motion) up to |v| dt: the cells it passed.
+    * Rut carry: every node's record for the next step is the larger of its ``rut`` and ``rut_cr``, raised to
+      the plastic sinkage where it yields (``rut_carry`` (28,) in the result).
     * Repetitive shear (j_rep > 0, soil): the shear displacement of the soil element is
       ``repeated_shear(|j|, j_r, j_rep)``, j_r the pool's second record at the grid node nearest the node's
       world point (rounded as ``rut_write_points`` rounds); Janosi-Hanamoto takes it, the direction stays
@@ -1046,7 +1071,9 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     vel = np.asarray(vel, float)
     omega = np.asarray(omega, float)
     n_nodes = len(nodes)
-    x0, y0, cell, nx, ny = grid
+    # the elevation grid (the exit write's offset) and the memory grid (every write and read of the pool)
+    x0, y0, cell, nx, ny = grid[:5]
+    mcell, mnx, mny = (grid[5], int(grid[6]), int(grid[7])) if len(grid) > 5 else (cell, nx, ny)
     ey_w = R[:, 1]
     Sx, Sz = sprocket_bottom
     xz = [np.array([nd["x"], nd["z"]], float) for nd in nodes]
@@ -1059,7 +1086,8 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
                Fw=np.zeros((5, 3)), Fh=np.zeros(3), Th=np.zeros(3), fl=np.zeros(28), belt_force=0.0, wsum=0.0,
                sink_tot=0.0,
                sink_w=0.0, sink_max=-math.inf, thrust=0.0, normal_drag=0.0, ground_force=np.zeros(3),
-               full=False, scale_F=0.0, scale_T=0.0, scale_j=np.zeros(n_nodes))
+               full=False, scale_F=0.0, scale_T=0.0, scale_j=np.zeros(n_nodes),
+               rut_carry=np.array([max(nd.get("rut", 0.0), nd.get("rut_cr", 0.0)) for nd in nodes], float))
 
     def on_hull(r, f):
         res["Fh"] += f
@@ -1117,9 +1145,14 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
             wpt = pos + R @ body[n]
             # the elastic-plastic pressure only (damping is kept out of the multi-pass state)
             z_plastic = nd["delta"] - nd["ps"] / max(nd["k_u"], nd["k_u0"] + nd["a_u"] * nd["delta"])
-            for i, jj in rut_write_points(wpt[0], wpt[1], lateral, 0.5 * b, x0, y0, cell, nx, ny):
-                if not pool.write_max(i, jj, z_plastic, 0.0):
-                    res["full"] = True
+            res["rut_carry"][n] = max(res["rut_carry"][n], z_plastic)
+            n_sweep = int(abs(v_ground) * dt / mcell)
+            for q in range(n_sweep + 1):
+                back = q * mcell * (1.0 if v_ground >= 0.0 else -1.0)
+                for i, jj in rut_write_points(wpt[0] - back * heading[0], wpt[1] - back * heading[1], lateral,
+                                              0.5 * b, x0, y0, mcell, mnx, mny):
+                    if not pool.write_max(i, jj, z_plastic, 0.0):
+                        res["full"] = True
         # shear
         jm = math.hypot(j[0], j[1])
         f_s = np.zeros(3)
@@ -1127,13 +1160,13 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
             j_soil = jm
             if nd["j_rep"] > 0.0:
                 wpt = pos + R @ body[n]
-                ii = math.floor((wpt[0] - x0) / cell + 0.5)
-                jj = math.floor((wpt[1] - y0) / cell + 0.5)
-                j_res = pool.value(ii, jj, 1) if (0 <= ii < nx and 0 <= jj < ny) else 0.0
+                ii = math.floor((wpt[0] - x0) / mcell + 0.5)
+                jj = math.floor((wpt[1] - y0) / mcell + 0.5)
+                j_res = pool.value(ii, jj, 1) if (0 <= ii < mnx and 0 <= jj < mny) else 0.0
                 j_soil = repeated_shear(jm, j_res, nd["j_rep"])
                 if n == n_exit:
                     xw, yw = wpt[0] + d_exit * heading[0], wpt[1] + d_exit * heading[1]
-                    for i, jj in rut_write_points(xw, yw, lateral, 0.5 * b, x0, y0, cell, nx, ny):
+                    for i, jj in rut_write_points(xw, yw, lateral, 0.5 * b, x0, y0, mcell, mnx, mny):
                         if not pool.write_max(i, jj, 0.0, j_soil):
                             res["full"] = True
             tau = janosi_hanamoto(p, j_soil, nd["coh"], nd["tan_phi"], nd["k_shear"])

@@ -7,8 +7,9 @@ the simulator's full state, outputs and multi-pass pools.
 
 The digests were recorded before the restructure of issue 11 (commit e577b7a) and kept bitwise through it;
 issue 12 (the converged track and contact, dt = 2 ms) and issue 13 (the ride calibration, Wong's soil
-memory, the 2.12 m contact, the stiffer first bar) changed the physics on purpose and re-recorded them, on this machine kind (x86_64, numpy 2.4,
-numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
+memory, the 2.12 m contact, the stiffer first bar) and issue 14 (the carried rut, the soil memory on a grid four
+times finer than the elevation's; the state vector gained ``rut_carry``) changed the physics on purpose and
+re-recorded them, on this machine kind (x86_64, numpy 2.4, numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
 purpose re-records them (``python tests/test_bitwise.py`` prints the current values) and says so.
 
 Issue 14 made the lookup tables the default soil functions (``soil_functions="lut"``, tracked_env/sim/lut.py):
@@ -28,16 +29,16 @@ import pytest
 PRESETS = ("rigid_rough", "sandy_loam", "driving_area", "snow")
 
 EXPECTED = {
-    "single/rigid_rough": "243938420d7546a448cfeba8fe2f5d25eb37d0d5e1d158c2f3b767f0cdc7357d",
-    "single/sandy_loam": "151783f7289eeab77019f7be2684d736b6ebfbd783e3837eeb1b4606c97edb92",
-    "single/driving_area": "21f35699232b42897e0222ea1ab5235060a8a1fa9e9f20e9e7d3329900de638a",
-    "single/snow": "cfb897e0a293fa50dd9c94d143d131e81fdadac9c523f28cbfdb4a240dfa1a41",
-    "vector/rigid_rough": "bde6acc1d31aa124c572cd1866926e4691a32d651e93451dabc23db48dbc62e7",
-    "vector/sandy_loam": "0fdc03dd6eff66d85cb8b07ce18d2663770bd321ad9b96099b3277919fe45169",
-    "vector/driving_area": "12f2abfc30eff290a05174c73fc7b131d3a07b7e353d40cca42eaac682f228a7",
-    "vector/snow": "30de48b2e838f51a489c87f1760da9185315480b7949e61cb7220695d759fce5",
-    "simulator/sandy_loam": "d32a4e07d70f8625568cf13d39ef9194b6c34d53fc983827f6e1203d05d73eea",
-    "simulator/rigid_obstacles": "394362faf81a77ec3d730b9471c0f5e40dc4e354aa6143f86383663a015f8302",
+    "single/rigid_rough": "558cb7e94fb2945d2801da7c454fed9744262d641b798fd2c0543295eb57116d",
+    "single/sandy_loam": "e4b9880a7f27580556e70fabdc1866a93ad110381462f10737aa2fe0c9ae00cd",
+    "single/driving_area": "517af9a405b88d123fdd4b97f579ab05a6fc21ee3193d16dcf02d7dd4ba337a9",
+    "single/snow": "b7f9ee85e477822dcae34dfd1777a1753201cf39c47ea9672d768bdd3d46e61e",
+    "vector/rigid_rough": "5550ceeb4197ba6faea7022d2508756b138d6cd634143256971c86214713b365",
+    "vector/sandy_loam": "5eab9952259ddb7de6c9100acf0d9da1ca1ecec975806f7cf2b3f64397c750fd",
+    "vector/driving_area": "ae098e14463ea0cc3b381acfbebbfd9f00ac5009ecc098b8b2c947c7e44cd7eb",
+    "vector/snow": "242548e2e519adc9b41e24788f327c2e84ab1414c74168b63eebcf23c1539be5",
+    "simulator/sandy_loam": "3c3493ca6d4a7b23b527ce8da63c54368d3d56d45d385ccf10cc603313b8d3ad",
+    "simulator/rigid_obstacles": "33816f0c05386e84ac19d90cdcc90bc73daf0f2cf08b2f2f34e05689d3b2dabf",
 }
 
 

@@ -95,7 +95,7 @@ class VehicleBatch:
 
     def _load(self, k: int, terrain) -> None:
         if self.sim is None:
-            bank = TerrainBank(self.n_slots, terrain.shape, max(8, terrain.soil_table.shape[0]))
+            bank = TerrainBank(self.n_slots, terrain.shape, max(8, terrain.soil_table.shape[0]), terrain.memory_shape)
             bank.load(k, terrain)
             self.sim = Simulator(bank, self.cfg.vehicle, n_envs=self.n, dt=self.cfg.sim_dt,
                                  soil_functions=self.cfg.soil_functions)

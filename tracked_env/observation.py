@@ -14,7 +14,7 @@ from typing import Any
 
 from tracked_env.jit import njit
 from tracked_env.sim import layout as L
-from tracked_env.sim.soil import bilinear, grid_cell
+from tracked_env.sim.soil import bilinear, grid_cell, memory_cell
 from tracked_env.sim.state import tile_bilinear
 
 OBS_FIELDS: tuple[tuple[str, int, float | None, str, str], ...] = (
@@ -167,5 +167,8 @@ def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, 
                 ii, jj, tx, ty = grid_cell(gv[k], px, py)
                 v = 0.0
                 if ii >= 0:
-                    v = bilinear(elev[k], ii, jj, tx, ty) - tile_bilinear(tmap[e], trut[e], ii, jj, tx, ty) - zg
+                    v = bilinear(elev[k], ii, jj, tx, ty) - zg
+                    mi, mj, mtx, mty = memory_cell(gv[k], px, py)
+                    if mi >= 0:
+                        v -= tile_bilinear(tmap[e], trut[e], mi, mj, mtx, mty)
                 result[e, side * n_points + i] = v

@@ -94,10 +94,12 @@ def _circle(img, cx, cy, r, color, width=2):
 
 
 # ---- geometry: what the views show, in metres (shared by ``frame`` and the pygame window of drive.py) ----
-def _bilinear(terrain, xs, ys, corner):
-    """Bilinear interpolation of ``corner(i, j)`` (grid-node values) at the points (xs, ys) [m], as the
-    terrain's own lookups; returns (values, on the map)."""
-    x0, y0, cell, nx, ny = terrain.grid_vector()
+def _bilinear(terrain, xs, ys, corner, memory: bool = False):
+    """Bilinear interpolation of ``corner(i, j)`` (grid-node values; ``memory``: of the memory grid) at the
+    points (xs, ys) [m], as the terrain's own lookups; returns (values, on the map)."""
+    x0, y0, cell, nx, ny = terrain.grid_vector()[:5]
+    if memory:
+        cell, (nx, ny) = terrain.memory_cell_m, terrain.memory_shape
     fx, fy = (np.asarray(xs, float) - x0) / cell, (np.asarray(ys, float) - y0) / cell
     on = (fx >= 0) & (fx <= nx - 1) & (fy >= 0) & (fy <= ny - 1)
     fx, fy = np.where(on, fx, 0.0), np.where(on, fy, 0.0)
@@ -124,7 +126,7 @@ def _node_ruts(state, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 def ruts(terrain, state, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """Plastic sinkage [m] of the multi-pass ``state`` at (xs, ys) [m], bilinear as ``Terrain.rut_at``; 0 off
     the map."""
-    v, on = _bilinear(terrain, xs, ys, lambda i, j: _node_ruts(state, i, j))
+    v, on = _bilinear(terrain, xs, ys, lambda i, j: _node_ruts(state, i, j), memory=True)
     return np.where(on, v, 0.0)
 
 
@@ -181,14 +183,15 @@ def side_view(sim, terrain, vp: VehicleParams, env: int = 0, span: float = 10.0,
 def top_view(sim, terrain, vp: VehicleParams, env: int = 0, span: float = 12.0, n: int = 240,
              heading_up: bool = False) -> dict:
     """The top view, ``span`` x ``span`` [m] around the vehicle, north up (``heading_up``: the heading up, the
-    vehicle's right to the right).  Keys: ``rut`` (n, n) rut depth [m] of the terrain nodes nearest the pixel
+    vehicle's right to the right).  Keys: ``rut`` (n, n) rut depth [m] of the memory grid's nodes nearest the pixel
     centres (row 0 at the top), ``off`` (n, n) bool off the map; ``course`` (m, 2) (None without a course) and
     ``hull`` (4, 2) in metres right / up of the vehicle in the image (east / north when north up)."""
     p = pose(sim, env)
     x, y, yaw = p["x"], p["y"], p["yaw"]
     stt = sim.state_of(env)
     xmin, xmax, ymin, ymax = terrain.bounds
-    cell = terrain.cell_m
+    cell = terrain.memory_cell_m
+    mnx, mny = terrain.memory_shape
     u = np.linspace(-span / 2, span / 2, n)            # image right [m]
     v = np.linspace(span / 2, -span / 2, n)            # image up [m], row 0 at the top
     cy_, sy_ = math.cos(yaw), math.sin(yaw)
@@ -196,14 +199,14 @@ def top_view(sim, terrain, vp: VehicleParams, env: int = 0, span: float = 12.0, 
         ex, ey = np.array([sy_, -cy_]), np.array([cy_, sy_])       # world directions of image right / up
         gx = x + u[None, :] * ex[0] + v[:, None] * ey[0]
         gy = y + u[None, :] * ex[1] + v[:, None] * ey[1]
-        I = np.clip(((gx - xmin) / cell).round().astype(int), 0, terrain.shape[0] - 1)
-        J = np.clip(((gy - ymin) / cell).round().astype(int), 0, terrain.shape[1] - 1)
+        I = np.clip(((gx - xmin) / cell).round().astype(int), 0, mnx - 1)
+        J = np.clip(((gy - ymin) / cell).round().astype(int), 0, mny - 1)
         off = (gx < xmin) | (gx > xmax) | (gy < ymin) | (gy > ymax)
     else:
         ex, ey = np.array([1.0, 0.0]), np.array([0.0, 1.0])
         gx, gy = x + u, y + v
-        ii = np.clip(((gx - xmin) / cell).round().astype(int), 0, terrain.shape[0] - 1)
-        jj = np.clip(((gy - ymin) / cell).round().astype(int), 0, terrain.shape[1] - 1)
+        ii = np.clip(((gx - xmin) / cell).round().astype(int), 0, mnx - 1)
+        jj = np.clip(((gy - ymin) / cell).round().astype(int), 0, mny - 1)
         I, J = np.meshgrid(ii, jj)
         off = ((gx[None, :] < xmin) | (gx[None, :] > xmax) | (gy[:, None] < ymin) | (gy[:, None] > ymax))
     rut = _node_ruts(stt, I, J)

@@ -143,7 +143,7 @@ def test_preview_batch_matches_the_surface_ahead_of_each_track():
         bank.load(k, t)
     n, n_pts, step_m = 12, 7, 0.45
     slot = rng.integers(0, 2, n).astype(np.int64)
-    ntx, nty = ST.tile_grid_shape(*shape)
+    ntx, nty = ST.tile_grid_shape(*bank.memory_shape)       # the ruts live on the finer memory grid
     tmap = np.full((n, ntx, nty), -1, np.int32)
     trut = np.zeros((n, 30, 32, 32), np.float32)
     tpmax = np.zeros((n, 30, 32, 32), np.float32)
@@ -153,7 +153,7 @@ def test_preview_batch_matches_the_surface_ahead_of_each_track():
         t = tr[slot[e]]
         cnt = np.zeros(1, np.int64)
         for _ in range(3000):
-            i, j = int(rng.integers(t.shape[0])), int(rng.integers(t.shape[1]))
+            i, j = int(rng.integers(t.memory_shape[0])), int(rng.integers(t.memory_shape[1]))
             z = rng.uniform(0, 0.05)
             ST.tile_write_max(tmap[e], trut[e], tpmax[e], cnt, i, j, z, 1.0)
             ref.write_max(i, j, z, 1.0)
@@ -174,7 +174,8 @@ def test_preview_batch_matches_the_surface_ahead_of_each_track():
         t = tr[slot[e]]
         ref = naive.preview(state[e, L.ST.pos], state[e, L.ST.pos + 1], state[e, L.ST.pos + 2], out[e, L.OT.euler + 2],
                             ground_z[e], x_first[e], gauge[e], n_pts, step_m, t.elevation.astype(np.float64),
-                            pools[e].dense(t.shape), t.origin[0], t.origin[1], t.cell_m)
+                            pools[e].dense(t.memory_shape), t.origin[0], t.origin[1], t.cell_m,
+                            rut_cell=t.memory_cell_m)
         np.testing.assert_allclose(res[e], ref, rtol=1e-12, atol=1e-12)
     assert np.any(res == 0.0) and np.any(res != 0.0)      # some points fell off the map, most did not
 

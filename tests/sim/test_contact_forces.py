@@ -73,19 +73,21 @@ def check_node_forces(a, shape):
     gv = a["gv"]
     ref = naive.node_forces(a["R"], pos, vel, om, a["ys"], a["b"], a["dt"], (a["hx"], a["hy"]),
                             (a["eyhx"], a["eyhy"]), (a["Sx"], a["Sz"]), wk0[W.v_belt + s], _node_dicts(a["nodes"]),
-                            j_old, (gv[0], gv[1], gv[2], int(gv[3]), int(gv[4])), pool)
+                            j_old, tuple(gv), pool)
     # the node block is read only but for the shear along the belt (the tight side's input)
     others = np.ones(nodes.shape[0], bool)
     others[NR.fl] = False
     assert np.array_equal(nodes[others], a["nodes"][others])
     _close(nodes[NR.fl], ref["fl"], ref["scale_F"], what="fl")
-    # state: the side's j and ps_prev, nothing else
+    # state: the side's j, ps_prev and rut carry, nothing else
     jsl = slice(ST.j + 2 * N_NODES * s, ST.j + 2 * N_NODES * (s + 1))
     dsl = slice(ST.ps_prev + N_NODES * s, ST.ps_prev + N_NODES * (s + 1))
+    csl = slice(ST.rut_carry + N_NODES * s, ST.rut_carry + N_NODES * (s + 1))
     _close(st[jsl].reshape(N_NODES, 2), ref["j"], ref["scale_j"][:, None], what="j")
     assert np.array_equal(st[dsl], ref["ps_prev"])
+    np.testing.assert_allclose(st[csl], ref["rut_carry"], rtol=1e-12, atol=1e-15)
     rest = np.ones(N_STATE, bool)
-    rest[jsl] = rest[dsl] = False
+    rest[jsl] = rest[dsl] = rest[csl] = False
     assert np.array_equal(st[rest], st0[rest])
     # work buffer: the side's wheel forces, the hull force / torque, the side's contact sums
     F, T = ref["scale_F"], ref["scale_T"]
@@ -193,6 +195,8 @@ SIM_CASES = [  # soil, speed [m/s], yaw [rad], yaw rate [rad/s], substeps, start
     ("sandy_loam", -3.0, -0.4, 0.0, 400, None),
     ("sandy_loam", 4.5, 0.3, 0.4, 500, None),
     ("sandy_loam", 2.0, 0.0, 0.0, 300, 10.4),      # the front of the track over the map's end
+    ("sandy_loam", 14.0, 0.3, 0.0, 200, None),    # over a memory cell (1.25 cm) per 1 ms step: the swept write
+    ("sandy_loam", -13.0, 0.5, 0.0, 200, None),    # the same reversing
     ("rigid", 5.0, 0.9, 0.0, 300, None),
     ("rigid", -2.5, 0.2, 0.3, 400, None),
     ("rigid", -3.0, 0.0, 0.0, 300, -10.6),         # reversing over the map's start: the rear off the map
@@ -299,7 +303,7 @@ def _random_case(rng, full_pool=False):
     nx, ny = int(rng.integers(70, 140)), int(rng.integers(40, 100))
     x0 = centre[0] - rng.uniform(0.3, 0.7) * nx * cell
     y0 = centre[1] - rng.uniform(0.3, 0.7) * ny * cell
-    gv = np.array([x0, y0, cell, nx, ny], float)
+    gv = np.array([x0, y0, cell, nx, ny, cell, nx, ny], float)   # the memory on the elevation grid
     mp = MultiPassState.zeros((nx, ny), capacity=64)
     old = np.zeros((nx, ny))
     i0, j0 = int(rng.integers(0, nx - 10)), int(rng.integers(0, ny - 10))
@@ -380,7 +384,7 @@ def _flat_block(n_loaded, p=5e4, delta=0.03):
 def _call(nodes, st, wk, vel, om=np.zeros(3), s=0, b=0.3, R=np.eye(3), Sx=2.0, Sz=-0.85):
     out = np.zeros(N_OUT)
     mp = MultiPassState.zeros((4, 4), capacity=1)
-    gv = np.array([100.0, 100.0, 0.05, 4, 4])                 # far away: no rut writes land on it
+    gv = np.array([100.0, 100.0, 0.05, 4, 4, 0.05, 4, 4])                 # far away: no rut writes land on it
     hx, hy, eyhx, eyhy = hull.heading(R)
     status = contact.node_forces(R, np.zeros(3), vel, om, st, s, 0.8, b, 1e-3, hx, hy, eyhx, eyhy, Sx, Sz, nodes,
                                  wk, gv, mp.tile_map, mp.rut, mp.p_max, mp.count, out, 1.0)

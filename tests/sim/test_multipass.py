@@ -204,10 +204,10 @@ def test_the_soil_keeps_the_shear_of_a_pass_and_the_next_pass_pulls_more_at_the_
     p1 = [_pull(t) for t in (mem, nomem)]
     sh = mem.state.dense("shear")
     assert p1[0] == pytest.approx(p1[1], rel=1e-4) and p1[1] > 5e3 and nomem.state.dense("shear").max() == 0.0
-    i_on = int(round((10.0 - mem.origin[0]) / mem.cell_m))
-    j_on = int(round((Y - mem.origin[1]) / mem.cell_m))
+    i_on = int(round((10.0 - mem.origin[0]) / mem.memory_cell_m))      # the memory grid's node
+    j_on = int(round((Y - mem.origin[1]) / mem.memory_cell_m))
     assert sh[i_on, j_on] > 0.1                       # ~ slip x contact length, behind the track
-    assert sh[i_on, int(round((0.0 - mem.origin[1]) / mem.cell_m))] == 0.0     # not between the tracks
+    assert sh[i_on, int(round((0.0 - mem.origin[1]) / mem.memory_cell_m))] == 0.0     # not between the tracks
     p2 = [_pull(t) for t in (mem, nomem)]
     assert p2[0] > 1.05 * p2[1]
     # a pass reads only what passes before left: driven at low slip (the belt's shear displacement a few mm,

@@ -484,11 +484,13 @@ def _terrain(rng, nx=81, ny=61, cell=0.1):
     table = np.zeros((8, len(pack_soil(SOILS[0]))))
     for k, sp in enumerate(SOILS):
         table[k] = pack_soil(sp)
-    rut = np.maximum(0.0, 0.03 * rng.normal(size=(nx, ny)))
-    mp = MultiPassState.zeros((nx, ny), capacity=64)
+    # the soil memory on a grid twice as fine as the elevation's (the terrains' memory grid)
+    mx, my = 2 * nx - 1, 2 * ny - 1
+    rut = np.maximum(0.0, 0.03 * rng.normal(size=(mx, my)))
+    mp = MultiPassState.zeros((mx, my), capacity=128)
     mp.write_dense(rut, np.where(rut > 0, 1e5, 0.0))
     rut32 = mp.dense("rut").astype(np.float64)                    # the stored (float32) values
-    gv = np.array([x0, y0, cell, nx, ny], float)
+    gv = np.array([x0, y0, cell, nx, ny, cell / 2, mx, my], float)
     return elev, soil_index, soil_scale, table, gv, mp, rut32
 
 
@@ -516,11 +518,19 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
         st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = dprev.ravel()
         v_belt = float(rng.uniform(-6.0, 6.0))
         wk[W.v_belt + side] = v_belt
+        # the hull's velocity (the ground's motion under the nodes carries the rut records) and the records;
+        # every third trial fast enough that the carry moves a whole node spacing (f = 1)
+        vel = rng.uniform(-8.0, 8.0, 3) * (30.0 if trial % 3 == 0 else 1.0)
+        st[ST.vel:ST.vel + 3] = vel
+        carry = np.where(rng.random((2, N_NODES)) < 0.7, rng.uniform(0.0, 0.06, (2, N_NODES)), 0.0)
+        st[ST.rut_carry:ST.rut_carry + 2 * N_NODES] = carry.ravel()
+        hxy = R[:2, 0] / np.linalg.norm(R[:2, 0])
         status = contact.node_soil(R, pos, st, side, ys, b, dt, nodes, wk, elev, sidx, sscale, table, gv,
                                    mp.tile_map, mp.rut)
         assert status == 0
         ref = naive.node_soil(R, pos, ys, xz, normals, elev.astype(np.float64), sidx, sscale, SOILS, rut,
-                              gv[0], gv[1], gv[2], b, dprev[side], dt, v_belt)
+                              gv[0], gv[1], gv[2], b, dprev[side], dt, v_belt, rut_cell=gv[5], carry=carry[side],
+                              v_ground=float(vel[:2] @ hxy))
         for n, r in enumerate(ref):
             assert r is not None
             col = nodes[:, n]
@@ -532,6 +542,9 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
                 _close(col[NR.k_u], r["k_u"], r["k_u"])
             _close(col[NR.delta], r["delta"], 1.0)                   # |h|, |z| ~ 1 m
             _close(col[NR.rut], r["rut"], 0.1)
+            _close(col[NR.rut_cr], r["rut_cr"], 0.1)
+            seen["carried"] = seen.get("carried", 0) + (r["rut_cr"] > 0 and r["rut"] == r["rut_cr"]
+                                                        and r["delta"] > 0)
             if r["rigid"]:
                 _close(col[[NR.gnx, NR.gny, NR.gnz]], [r["gnx"], r["gny"], r["gnz"]], 1.0, rtol=1e-11)
             if "ddu" in r:
@@ -563,7 +576,7 @@ def test_node_soil_keq_is_kc_over_b_plus_kphi_times_the_node_scale():
     sscale = np.full((nx, ny), 1.25, np.float32)
     table = np.zeros((8, len(pack_soil(sp))))
     table[0] = pack_soil(sp)
-    gv = np.array([-5.0, -5.0, 0.1, nx, ny])
+    gv = np.array([-5.0, -5.0, 0.1, nx, ny, 0.1, nx, ny])
     mp = MultiPassState.zeros((nx, ny))
     st, _, wk, _ = _arrays()
     c0 = naive.static_wheel_centres(vp)

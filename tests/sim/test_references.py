@@ -29,12 +29,12 @@ def _random_grid(rng):
     xs, ys = x0 + cell * np.arange(nx), y0 + cell * np.arange(ny)
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     field = rng.normal(size=(nx, ny)) + np.sin(5.0 * X / cell) * np.cos(3.0 * Y / cell) + 0.1 * X * Y
-    return np.array([x0, y0, cell, nx, ny]), field
+    return np.array([x0, y0, cell, nx, ny, cell, nx, ny]), field
 
 
 def _points(rng, gv, m):
     """Random points on the map, a share of them on node lines, nodes and the last row/column."""
-    x0, y0, cell, nx, ny = gv
+    x0, y0, cell, nx, ny = gv[:5]
     fx = rng.uniform(0, nx - 1, m)
     fy = rng.uniform(0, ny - 1, m)
     k = m // 5
@@ -66,7 +66,7 @@ def test_bilinear_at_the_nodes_is_the_node_value():
     rng = np.random.default_rng(12)
     for _ in range(20):
         gv, f = _random_grid(rng)
-        x0, y0, cell, nx, ny = gv
+        x0, y0, cell, nx, ny = gv[:5]
         for _ in range(20):
             i, j = int(rng.integers(nx)), int(rng.integers(ny))
             # x0 + i cell rounds; on the far edge it may land 1 ulp beyond the map (see the off-map test)
@@ -84,7 +84,7 @@ def test_bilinear_on_the_far_edges_where_the_cell_index_is_clamped():
         nx, ny = int(rng.integers(2, 30)), int(rng.integers(2, 30))
         cell = float(rng.choice([0.125, 0.25, 0.5, 2.0]))
         x0, y0 = cell * rng.integers(-40, 40, 2)
-        gv = np.array([x0, y0, cell, nx, ny])
+        gv = np.array([x0, y0, cell, nx, ny, cell, nx, ny])
         f = rng.normal(size=(nx, ny))
         x1, y1 = x0 + (nx - 1) * cell, y0 + (ny - 1) * cell
         pts = [(x1, y0 + rng.uniform(0, ny - 1) * cell) for _ in range(5)]
@@ -117,7 +117,7 @@ def test_nearest_node_is_the_nearest_by_distance():
     rng = np.random.default_rng(14)
     for _ in range(30):
         gv, _ = _random_grid(rng)
-        x0, y0, cell, nx, ny = gv
+        x0, y0, cell, nx, ny = gv[:5]
         for _ in range(30):
             x, y = x0 + rng.uniform(0, nx - 1) * cell, y0 + rng.uniform(0, ny - 1) * cell
             i, j, tx, ty = K.grid_cell(gv, x, y)
@@ -128,7 +128,7 @@ def test_off_the_map_is_exactly_outside_the_node_rectangle():
     rng = np.random.default_rng(15)
     for _ in range(30):
         gv, _ = _random_grid(rng)
-        x0, y0, cell, nx, ny = gv
+        x0, y0, cell, nx, ny = gv[:5]
         x1, y1 = x0 + (nx - 1) * cell, y0 + (ny - 1) * cell
         e = 1e-6 * cell
         xm, ym = 0.5 * (x0 + x1), 0.5 * (y0 + y1)

@@ -211,7 +211,7 @@ def _block(rng):
     pos = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), 0.8])
     nx = ny = 160
     x0, y0 = pos[0] - 4.0, pos[1] - 4.0
-    gv = np.array([x0, y0, cell, nx, ny], float)
+    gv = np.array([x0, y0, cell, nx, ny, cell, nx, ny], float)   # the memory on the elevation grid
     X, Y = np.meshgrid(x0 + cell * np.arange(nx), y0 + cell * np.arange(ny), indexing="ij")
     old = np.where(rng.random((nx, ny)) < 0.5, rng.uniform(0.0, 0.03, (nx, ny)), 0.0)
     shear = np.where(rng.random((nx, ny)) < 0.7, rng.uniform(0.0, 0.2, (nx, ny)), 0.0)
@@ -286,7 +286,7 @@ def test_node_soil_takes_wongs_stiffness_of_the_rut_under_each_node_as_the_refer
     mp = MultiPassState.zeros((nx, ny), capacity=64)
     mp.write_dense(np.where(rng.random((nx, ny)) < 0.8, rng.uniform(0.0, 0.04, (nx, ny)), 0.0))
     rut = mp.dense("rut").astype(np.float64)
-    gv = np.array([x0, y0, cell, nx, ny], float)
+    gv = np.array([x0, y0, cell, nx, ny, cell, nx, ny], float)   # the memory on the elevation grid
     seen = dict(in_rut=0, above=0)
     for trial in range(12):
         side = trial % 2

@@ -43,7 +43,10 @@ def test_grid_vector_and_bounds_mean_origin_cell_and_node_counts():
     for _ in range(10):
         t = _terrain(rng)
         nx, ny = t.shape
-        np.testing.assert_array_equal(t.grid_vector(), [t.origin[0], t.origin[1], t.cell_m, nx, ny])
+        mx, my = t.memory_shape
+        assert (mx, my) == ((nx - 1) * t.memory_refine + 1, (ny - 1) * t.memory_refine + 1)
+        np.testing.assert_array_equal(t.grid_vector(), [t.origin[0], t.origin[1], t.cell_m, nx, ny,
+                                                        t.cell_m / t.memory_refine, mx, my])
         assert t.bounds == pytest.approx((t.origin[0], t.origin[0] + (nx - 1) * t.cell_m,
                                           t.origin[1], t.origin[1] + (ny - 1) * t.cell_m), rel=1e-15, abs=1e-12)
 
@@ -62,9 +65,10 @@ def test_rut_and_surface_are_bilinear_in_the_multipass_state():
     rng = np.random.default_rng(3)
     for _ in range(10):
         t = _terrain(rng)
-        dense = t.state.dense("rut").astype(np.float64)
+        dense = t.state.dense("rut").astype(np.float64)          # on the memory grid
+        assert dense.shape == t.memory_shape
         for x, y in zip(*_inside(rng, t, 50)):
-            ref = naive.bilinear_at(dense, t.origin[0], t.origin[1], t.cell_m, x, y)
+            ref = naive.bilinear_at(dense, t.origin[0], t.origin[1], t.memory_cell_m, x, y)
             assert t.rut_at(x, y) == pytest.approx(ref, abs=1e-12)
             h = naive.bilinear_at(t.elevation.astype(np.float64), t.origin[0], t.origin[1], t.cell_m, x, y)
             assert t.surface(x, y) == pytest.approx(h - ref, abs=1e-11)
@@ -78,16 +82,34 @@ def test_base_ruts_are_the_terrains_own_ruts_on_soil_only_with_no_shear_memory()
     rut = t.base_rut.astype(np.float64)
     second = t.state.dense("shear").astype(np.float64)
     assert np.all(second == 0.0)
+    k = t.memory_refine
+    assert k > 1                                         # the default memory grid is finer than the elevation's
     seen = 0
     for i in range(t.shape[0]):
         for j in range(t.shape[1]):
             s = t.soils[t.soil_index[i, j]]
             if s.rigid or rut[i, j] == 0:
-                assert t.state.value(i, j) == 0.0
+                assert t.state.value(k * i, k * j) == 0.0
             else:
-                assert t.state.value(i, j) == pytest.approx(rut[i, j], rel=1e-7)
+                assert t.state.value(k * i, k * j) == pytest.approx(rut[i, j], rel=1e-7)
                 seen += 1
     assert seen > 0
+    # between the elevation nodes: the elevation grid's bilinear rut on soil (rigid ground keeps none), where
+    # the memory node's nearest elevation node is soil
+    soft = np.array([[not t.soils[t.soil_index[i, j]].rigid for j in range(t.shape[1])] for i in range(t.shape[0])])
+    rs = np.where(soft, rut, 0.0)
+    mx, my = t.memory_shape
+    seen = 0
+    for _ in range(400):
+        a_, b_ = int(rng.integers(mx)), int(rng.integers(my))
+        if 2 * (a_ % k) == k or 2 * (b_ % k) == k:
+            continue                                    # half way between elevation nodes: the nearest is a tie
+        x, y = t.origin[0] + a_ * t.memory_cell_m, t.origin[1] + b_ * t.memory_cell_m
+        ni, nj = naive.nearest_node_at(t.origin[0], t.origin[1], t.cell_m, t.shape[0], t.shape[1], x, y)
+        want = naive.bilinear_at(rs, t.origin[0], t.origin[1], t.cell_m, x, y) if soft[ni, nj] else 0.0
+        assert t.state.value(a_, b_) == pytest.approx(want, rel=1e-6, abs=1e-9)
+        seen += want > 0
+    assert seen > 20
 
 
 def test_soil_at_is_the_soil_of_the_nearest_node():
@@ -124,8 +146,9 @@ def test_kernel_lookup_on_a_padded_bank_slot_is_the_terrains_interpolant():
             ni, nj = K.nearest_node(i, j, tx, ty)
             ri, rj = naive.nearest_node_at(t.origin[0], t.origin[1], t.cell_m, nx, ny, x, y)
             assert bank.soil_index[k, ni, nj] == t.soil_index[ri, rj]
-            rr = naive.bilinear_at(dense, t.origin[0], t.origin[1], t.cell_m, x, y)
-            assert ST.tile_bilinear(st.tile_map, st.rut, i, j, tx, ty) == pytest.approx(rr, abs=1e-12)
+            rr = naive.bilinear_at(dense, t.origin[0], t.origin[1], t.memory_cell_m, x, y)
+            mi, mj, mtx, mty = K.memory_cell(gv, x, y)
+            assert ST.tile_bilinear(st.tile_map, st.rut, mi, mj, mtx, mty) == pytest.approx(rr, abs=1e-12)
         x_pad = t.origin[0] + (nx - 1 + 0.5) * t.cell_m
         assert K.grid_cell(gv, x_pad, t.origin[1])[0] == -1
 

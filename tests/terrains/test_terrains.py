@@ -201,7 +201,8 @@ def test_old_ruts_come_compacted_with_the_terrain():
     t = make("sandy_loam", np.random.default_rng(4))
     assert t.base_rut is not None and t.base_rut.max() > 0.02
     i, j = np.unravel_index(np.argmax(t.base_rut), t.base_rut.shape)
-    assert t.state.value(i, j) == pytest.approx(float(t.base_rut[i, j]), rel=1e-6)
+    k = t.memory_refine                                 # the memory node on the elevation node (i, j)
+    assert t.state.value(k * i, k * j) == pytest.approx(float(t.base_rut[i, j]), rel=1e-6)
     # compacted: the simulator reloads it along Wong's line of its depth, stiffer than virgin soil's k_0
     from tracked_env.sim.soil import reload_stiffness
     s = t.soils[t.soil_index[i, j]]
@@ -213,8 +214,11 @@ def test_state_memory_for_a_200_m_run_is_small():
     t = Terrain.flat("sandy_loam", length_m=230, width_m=20)
     sim = _drive_straight(t, seconds=40.0, speed=5.0)     # 200 m
     assert not sim.status()["state_full"]
-    assert sim.state_of(0).tiles_used > 200                # both tracks, the whole way
-    assert sim.state_of(0).nbytes < 10e6
+    # both tracks, the whole way: each 0.3 m track (and the write's reach of half a memory cell) straddles at
+    # most two rows of 32-node tiles (0.4 m at the 1.25 cm memory grid) along its 200 m
+    tile_m = 32 * t.memory_cell_m
+    assert 2 * 200.0 / tile_m < sim.state_of(0).tiles_used <= 2 * 2 * (230.0 / tile_m + 1)
+    assert sim.state_of(0).nbytes < 2 * 2 * (230.0 / tile_m + 1) * 8192 + 1e6
     assert t.nbytes < 20e6
 
 

@@ -16,7 +16,7 @@ from tracked_env.jit import njit, njit_inline
 from tracked_env.sim.hull_frame import add_hull_force, to_world
 from tracked_env.sim.layout import (LAST_VERTEX, NR, N_FRONT, N_NODES, N_SEG, N_WHEELS, OT, ST, STATUS_OFF_MAP,
                                     STATUS_STATE_FULL, W)
-from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_node,
+from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, memory_cell, nearest_node,
                                   contact_pressure, plastic_sinkage, reload_stiffness, repeated_shear, soil_row)
 from tracked_env.sim.state import tile_bilinear, tile_nearest, tile_write_max
 
@@ -27,12 +27,13 @@ V_EXIT = 0.05     # [m/s] below this hull speed over the ground no soil leaves t
 @njit_inline
 def write_rut(tmap, trut, tpmax, tcount, gv, x, y, eyx, eyy, half_width, delta, p):
     """Multi-pass update across the track width at the world point (x, y) [m] with the hull's lateral unit
-    vector (eyx, eyy): the rut deepens to delta [m] (never rises), the residual shear displacement (the
-    second pool, ``tpmax``) to p [m] (never falls; 0 leaves it).  False when the state pool is full (the
-    write is dropped)."""
-    cell = gv[2]
-    nx = int(gv[3])
-    ny = int(gv[4])
+    vector (eyx, eyy), at the memory grid's nodes (``gv[5:8]``) nearest the points one memory cell apart:
+    the rut deepens to delta [m] (never rises), the residual shear displacement (the second pool,
+    ``tpmax``) to p [m] (never falls; 0 leaves it).  False when the state pool is full (the write is
+    dropped)."""
+    cell = gv[5]
+    nx = int(gv[6])
+    ny = int(gv[7])
     nb = int(half_width / cell)
     ok = True
     for m in range(-nb, nb + 1):
@@ -57,6 +58,7 @@ def _off_map_node(nodes, nidx):
     nodes[NR.ps_prev, nidx] = 0.0
     nodes[NR.yld, nidx] = 0.0
     nodes[NR.rut, nidx] = 0.0
+    nodes[NR.rut_cr, nidx] = 0.0
     nodes[NR.n_exp, nidx] = 1.0
     nodes[NR.k_eq, nidx] = 0.0
     nodes[NR.k_u, nidx] = 1.0
@@ -89,6 +91,12 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
     """
     status = 0
     vb = wk[W.v_belt + s]
+    # the hull's speed over the ground along its heading: the soil moves rearwards under the hull-fixed nodes
+    hxx = R[0, 0]
+    hyy = R[1, 0]
+    hn = math.sqrt(hxx * hxx + hyy * hyy)
+    vfw = (st[ST.vel] * hxx + st[ST.vel + 1] * hyy) / hn if hn > 1e-12 else 0.0
+    cbase = ST.rut_carry + s * N_NODES
     for nidx in range(N_NODES):
         wx, wy, wz = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
         gi, gj, tx, ty = grid_cell(gv, wx, wy)
@@ -103,8 +111,38 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
         if not rig_:
             keq_ *= soil_scale[ni, nj]     # per-node scatter of the Bekker moduli
         d = h - wz
+        # the rut under the node.  The grid holds every pass (read bilinearly, as the surface); the soil the
+        # node itself compacted a substep ago is carried with the ground (upwind between the node and the
+        # one ahead of it over the ground, by the hull's speed over it, like ``ps_prev``): the grid alone
+        # would give back only a blend of the node's rut with its neighbours' (it is written at the
+        # nearest grid node), so the node would reload on the virgin curve and creep deeper every substep,
+        # by an amount that depends on dt.  At rest the node sits on exactly its own rut
+        cr = 0.0
+        if not rig_:
+            cr = st[cbase + nidx]
+            up = nidx - 1 if vfw >= 0.0 else nidx + 1
+            if 0 <= up < N_NODES:
+                ex = nodes[NR.x, nidx] - nodes[NR.x, up]
+                f = abs(vfw) * dt / abs(ex) if abs(ex) > 1e-12 else 1.0
+                if f > 1.0:
+                    f = 1.0
+                cr += f * (st[cbase + up] - cr)
+            else:
+                # upwind of the chain's end node: soil no node of this track touched (what earlier passes left
+                # is in the grid), over the spacing to its neighbour on the other side
+                dn = nidx + 1 if up < 0 else nidx - 1
+                ex = abs(nodes[NR.x, nidx] - nodes[NR.x, dn])
+                f = abs(vfw) * dt / ex if ex > 1e-12 else 1.0
+                cr -= (f if f < 1.0 else 1.0) * cr
+        nodes[NR.rut_cr, nidx] = cr
         # above the original surface a node cannot touch the soil (ruts only lower it): no rut lookup
-        rr = 0.0 if (rig_ or d <= 0.0) else tile_bilinear(tmap, trut, gi, gj, tx, ty)
+        rr = 0.0
+        if not rig_ and d > 0.0:
+            mi, mj, mtx, mty = memory_cell(gv, wx, wy)
+            if mi >= 0:
+                rr = tile_bilinear(tmap, trut, mi, mj, mtx, mty)
+            if cr > rr:
+                rr = cr
         nodes[NR.soil, nidx] = sk
         nodes[NR.delta, nidx] = d
         nodes[NR.rut, nidx] = rr
@@ -332,6 +370,9 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
     for step_i in range(N_NODES):
         nidx = step_i if order_fwd else N_NODES - 1 - step_i
         st[ST.ps_prev + s * N_NODES + nidx] = nodes[NR.ps, nidx]
+        # the rut under the node for the next substep's carry (the plastic sinkage below raises it)
+        cidx = ST.rut_carry + s * N_NODES + nidx
+        st[cidx] = nodes[NR.rut, nidx] if nodes[NR.rut, nidx] > nodes[NR.rut_cr, nidx] else nodes[NR.rut_cr, nidx]
         if N_SEG <= nidx <= LAST_VERTEX and nodes[NR.soil, nidx] >= 0.0:
             # mean sinkage over the bottom run, first to last road wheel vertex (Bekker's plate length): the
             # sinkage below the original surface (0 where the track is above it) over every node's length,
@@ -369,8 +410,20 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
                 wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
                 zp = plastic_sinkage(nodes[NR.delta, nidx], ps, nodes[NR.k_u, nidx], nodes[NR.k_u0, nidx],
                                      nodes[NR.a_u, nidx])
+                cidx = ST.rut_carry + s * N_NODES + nidx
+                if zp > st[cidx]:
+                    st[cidx] = zp
                 if not write_rut(tmap, trut, tpmax, tcount, gv, wx, wy, eyhx, eyhy, 0.5 * b, zp, 0.0):
                     status |= STATUS_STATE_FULL
+                # faster than a memory cell per substep: also the cells the node passed since the last one
+                # (its footprint behind it), so that no memory node along the path is skipped
+                n_sw = int(abs(vfw) * dt / gv[5])
+                if n_sw > 0:
+                    sg = gv[5] if vfw >= 0.0 else -gv[5]
+                    for q in range(1, n_sw + 1):
+                        if not write_rut(tmap, trut, tpmax, tcount, gv, wx - q * sg * hx, wy - q * sg * hy, eyhx,
+                                         eyhy, 0.5 * b, zp, 0.0):
+                            status |= STATUS_STATE_FULL
             w_len = lf + lr
             wk[W.wsum + s] += w_len
             if nodes[NR.delta, nidx] > wk[W.sink_max + s]:

@@ -121,6 +121,9 @@ STATE = Layout("state", [
     ("j", N_SIDES * N_NODES * 2, "m", "shear displacement [side, node, (along track, lateral)]"),
     ("ps_prev", N_SIDES * N_NODES, "Pa", "elastic-plastic pressure of each node at the previous substep "
                                          "(the damping's elastic rate) [side, node]"),
+    ("rut_carry", N_SIDES * N_NODES, "m", "the multi-pass rut under each node at the last substep, its own "
+                                          "plastic sinkage included (carried with the ground under the hull "
+                                          "at the next: the soil a node compacted a substep ago) [side, node]"),
     ("iso_z", N_AXES * N_BIQUAD * 2, "-", "ISO 2631 filter states [axis, biquad, 2]"),
     ("cushion_z", 2, "m/s^2", "seat cushion filter state (one biquad; stays 0 with the seat cushion off)"),
     ("loop_len", N_SIDES, "m", "the loop's kinematic length (vertex chords, front and top runs) at the last "
@@ -206,6 +209,8 @@ NODE = Layout("node", [
     ("soil", 1, "-", "soil index at the node (-1 off the map)"),
     ("ddu", 1, "-", "d sinkage / d catenary offset (negative: lifting the line reduces sinkage)"),
     ("rut", 1, "m", "plastic sinkage already in the multi-pass state"),
+    ("rut_cr", 1, "m", "the rut the soil now under the node had a substep before (``rut_carry`` carried "
+                       "with the ground by the hull's speed over it); soil nodes, also above the surface"),
     ("n_exp", 1, "-", "Bekker exponent n"),
     ("k_eq", 1, "Pa/m^n", "Bekker modulus k_c/b + k_phi (times the node's scatter)"),
     ("k_u", 1, "Pa/m", "reload-line stiffness: Wong's k_0 + A_u z_u at the node's rut (a pad: its penalty)"),

@@ -13,7 +13,7 @@ from tracked_env.sim.layout import (CMD, N_ACT, N_ARMS, N_OPTS, N_SIDES, N_WHEEL
                                     OPT_LUT, OUT,
                                     STATE, STATUS_DIVERGED, STATUS_OFF_MAP, STATUS_STATE_FULL,
                                     STATUS_UNCONVERGED)
-from tracked_env.sim.state import TILE, MultiPassState, tile_grid_shape
+from tracked_env.sim.state import N_GRID, TILE, MultiPassState, memory_grid_shape, tile_grid_shape
 from tracked_env.sim.step import step_batch, step_serial
 
 DT_DEFAULT = 2e-3  # [s]; README "Integration": comfort, sinkage and rut within 5 % of dt = 0.25 ms
@@ -55,7 +55,8 @@ class TerrainBank:
     many vehicles on one shared terrain, each with its own multi-pass state.
     """
 
-    def __init__(self, n_slots: int, shape: tuple[int, int], n_soils: int = 8):
+    def __init__(self, n_slots: int, shape: tuple[int, int], n_soils: int = 8,
+                 memory_shape: tuple[int, int] | None = None):
         if not (isinstance(n_slots, (int, np.integer)) and 1 <= n_slots <= 4096):
             raise ValueError(f"TerrainBank.n_slots = {n_slots!r} must be an integer in [1, 4096]")
         nx, ny = int(shape[0]), int(shape[1])
@@ -65,14 +66,18 @@ class TerrainBank:
         self.soil_index = np.zeros((n_slots, nx, ny), np.int8)
         self.soil_scale = np.ones((n_slots, nx, ny), np.float32)
         self.soil_table = np.zeros((n_slots, n_soils, N_SOIL_COLS))
-        self.gv = np.zeros((n_slots, 5))
+        self.gv = np.zeros((n_slots, N_GRID))
         self.gv[:, 2] = 1.0
         self.gv[:, 3:5] = 2.0
+        self.gv[:, 5] = 1.0
+        self.gv[:, 6:8] = 2.0
         self.terrains: list = [None] * n_slots
+        # the vehicles' tile maps cover this memory grid (default: ``MEMORY_REFINE`` nodes per cell of ``shape``)
+        self.memory_shape = memory_grid_shape(nx, ny) if memory_shape is None else tuple(int(v) for v in memory_shape)
 
     @classmethod
     def of(cls, terrain) -> "TerrainBank":
-        bank = cls(1, terrain.shape, max(8, terrain.soil_table.shape[0]))
+        bank = cls(1, terrain.shape, max(8, terrain.soil_table.shape[0]), terrain.memory_shape)
         bank.load(0, terrain)
         return bank
 
@@ -90,13 +95,17 @@ class TerrainBank:
 
     def fits(self, terrain) -> bool:
         nx, ny = terrain.shape
-        return nx <= self.shape[0] and ny <= self.shape[1] and terrain.soil_table.shape[0] <= self.soil_table.shape[1]
+        mx, my = terrain.memory_shape
+        return (nx <= self.shape[0] and ny <= self.shape[1] and terrain.soil_table.shape[0] <= self.soil_table.shape[1]
+                and mx <= self.memory_shape[0] and my <= self.memory_shape[1])
 
     def grown_for(self, terrain) -> "TerrainBank":
         """A bank large enough for ``terrain`` as well, holding the same slots."""
         nx = max(self.shape[0], terrain.shape[0])
         ny = max(self.shape[1], terrain.shape[1])
-        out = TerrainBank(self.n_slots, (nx, ny), max(self.soil_table.shape[1], terrain.soil_table.shape[0]))
+        out = TerrainBank(self.n_slots, (nx, ny), max(self.soil_table.shape[1], terrain.soil_table.shape[0]),
+                          (max(self.memory_shape[0], terrain.memory_shape[0]),
+                           max(self.memory_shape[1], terrain.memory_shape[1])))
         for k, t in enumerate(self.terrains):
             if t is not None:
                 out.load(k, t)
@@ -184,7 +193,7 @@ class Simulator:
     # multi-pass state ----------------------------------------------------------------------------------
     def _alloc_pools(self, capacity: int) -> None:
         n = self.n_envs
-        ntx, nty = tile_grid_shape(*self.bank.shape)
+        ntx, nty = tile_grid_shape(*self.bank.memory_shape)
         self.tmap = np.full((n, ntx, nty), -1, dtype=np.int32)
         self.trut = np.zeros((n, capacity, TILE, TILE), dtype=np.float32)
         self.tpmax = np.zeros((n, capacity, TILE, TILE), dtype=np.float32)
@@ -195,7 +204,7 @@ class Simulator:
         """Vehicle ``env``'s multi-pass state on its terrain, a view into the kernel's arrays (valid until
         the pools grow)."""
         t = self.bank.terrains[self.slot[env]]
-        shape = t.shape if t is not None else self.bank.shape
+        shape = t.memory_shape if t is not None else self.bank.memory_shape
         ntx, nty = tile_grid_shape(*shape)
         return MultiPassState(self.tmap[env, :ntx, :nty], self.trut[env], self.tpmax[env],
                               self.tcount[env:env + 1], shape)
@@ -225,7 +234,7 @@ class Simulator:
         ``k`` keep their state arrays: ``assign`` them afresh."""
         if not self.bank.fits(terrain):
             self.bank = self.bank.grown_for(terrain)
-            ntx, nty = tile_grid_shape(*self.bank.shape)
+            ntx, nty = tile_grid_shape(*self.bank.memory_shape)
             tmap = np.full((self.n_envs, ntx, nty), -1, dtype=np.int32)
             tmap[:, :self.tmap.shape[1], :self.tmap.shape[2]] = self.tmap
             self.tmap = tmap

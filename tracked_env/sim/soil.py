@@ -37,6 +37,25 @@ def grid_cell(gv, x, y):
 
 
 @njit_inline
+def memory_cell(gv, x, y):
+    """``grid_cell`` on the memory grid (the multi-pass tiles: ``gv[5:8]``, the elevation grid's origin)."""
+    cell = gv[5]
+    nx = int(gv[6])
+    ny = int(gv[7])
+    fx = (x - gv[0]) / cell
+    fy = (y - gv[1]) / cell
+    if not (fx >= 0.0 and fx <= nx - 1 and fy >= 0.0 and fy <= ny - 1):
+        return -1, -1, 0.0, 0.0
+    i = int(fx)
+    j = int(fy)
+    if i > nx - 2:
+        i = nx - 2
+    if j > ny - 2:
+        j = ny - 2
+    return i, j, fx - i, fy - j
+
+
+@njit_inline
 def bilinear(grid, i, j, tx, ty):
     """Bilinear value at the fractions (tx, ty) of cell (i, j)."""
     return ((1.0 - tx) * (1.0 - ty) * grid[i, j] + tx * (1.0 - ty) * grid[i + 1, j]

@@ -23,6 +23,13 @@ from tracked_env.jit import njit_inline
 TILE = 32
 SHIFT = 5
 MASK = 31
+N_GRID = 8          # grid vector: x0, y0, cell, nx, ny of the elevation grid, then cell, nx, ny of the memory grid
+MEMORY_REFINE = 4   # memory grid nodes per elevation cell, the terrains' default (``terrains.Terrain``)
+
+
+def memory_grid_shape(nx: int, ny: int, refine: int = MEMORY_REFINE) -> tuple[int, int]:
+    """The memory grid's nodes over an elevation grid of (nx, ny) nodes, ``refine`` per cell."""
+    return ((nx - 1) * refine + 1, (ny - 1) * refine + 1)
 
 
 def tile_grid_shape(nx: int, ny: int) -> tuple[int, int]:
@@ -197,12 +204,12 @@ def tile_bilinear(tmap, pool, i, j, tx, ty):
 
 @njit_inline
 def tile_nearest(tmap, pool, gv, x, y):
-    """Value of the tiled field at the grid node nearest the world point (x, y) (grid vector ``gv``); 0 off
-    the map or in a tile not allocated."""
-    cell = gv[2]
+    """Value of the tiled field at the memory grid's node nearest the world point (x, y) (grid vector ``gv``,
+    its memory part ``gv[5:8]``); 0 off the map or in a tile not allocated."""
+    cell = gv[5]
     ii = int(math.floor((x - gv[0]) / cell + 0.5))
     jj = int(math.floor((y - gv[1]) / cell + 0.5))
-    if ii < 0 or jj < 0 or ii >= int(gv[3]) or jj >= int(gv[4]):
+    if ii < 0 or jj < 0 or ii >= int(gv[6]) or jj >= int(gv[7]):
         return 0.0
     return tile_value(tmap, pool, ii, jj)
 
