@@ -65,7 +65,7 @@ class TrainArgs:
 @dataclass
 class EvalArgs:
     """Controllers x held-out terrains x episodes -> episodes.csv, summary.json (mean, 95 % CI), table.md."""
-    controllers: list = h("controllers: passive, skyhook, skyhook_modal, groundhook, hybrid, preview (the "
+    controllers: list = h("controllers: passive, skyhook, skyhook_modal, groundhook, hybrid, preview, lqr (the "
                           "classical ones NAME:STUDY.json: the gains of another tuning study), sb3:FOLDER (a "
                           "train.py output)",
                           default_factory=lambda: ["passive", "skyhook", f"sb3:{PRETRAINED_PPO}",

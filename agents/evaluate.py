@@ -18,7 +18,7 @@ from tracked_env.observation import OBS, OBS_SCALE
 METRIC_KEYS = {"a_v": "a_v", "a_w_vertical": "a_w_z", "a_w_pitch": "a_w_pitch", "a_w_roll": "a_w_roll",
                "vdv_vertical": "vdv_z", "pitch_rms_rad": "pitch_rms_rad", "roll_rms_rad": "roll_rms_rad",
                "actuator_power_w": "actuator_power_w"}
-CLASSICAL = ("skyhook", "skyhook_modal", "groundhook", "hybrid", "preview")
+CLASSICAL = ("skyhook", "skyhook_modal", "groundhook", "hybrid", "preview", "lqr")
 CONTROLLERS = ("passive, " + ", ".join(CLASSICAL) + " (each optionally NAME:STUDY.json, the gains of another tuning "
                "study), sb3:FOLDER")
 SEAT_AZ = OBS["seat_acc"].start + 2          # the seat's vertical acceleration column (x, y, z)
@@ -29,6 +29,7 @@ def load_controller(spec: str):
     """A controller from its command-line name: passive, a classical one (``CLASSICAL``; ``NAME:STUDY.json``
     with the gains of another tuning study) or sb3:FOLDER.  ValueError for an unknown name or a bad study."""
     from agents.groundhook import GroundhookController, HybridController
+    from agents.lqr import LQRController
     from agents.passive import PassiveController
     from agents.preview import PreviewController
     from agents.skyhook import ModalSkyhookController, SkyhookController
@@ -37,7 +38,8 @@ def load_controller(spec: str):
     name, _, study = spec.partition(":")
     if name in CLASSICAL:
         cls = {"skyhook": SkyhookController, "skyhook_modal": ModalSkyhookController,
-               "groundhook": GroundhookController, "hybrid": HybridController, "preview": PreviewController}[name]
+               "groundhook": GroundhookController, "hybrid": HybridController, "preview": PreviewController,
+               "lqr": LQRController}[name]
         return cls(study=study or None)
     if spec.startswith("sb3:"):
         from agents.sb3 import SB3Agent

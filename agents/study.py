@@ -19,7 +19,8 @@ STUDY_FILE = Path(__file__).with_name("classical_study.json")
 SCHEMA_VERSION = 1
 # the controllers of the study and the parameters each one's entry in "best" must hold
 PARAMS = {"skyhook": ("c_sky",), "skyhook_modal": ("c_heave", "c_pitch", "c_roll"), "groundhook": ("c_gnd",),
-          "hybrid": ("c_hyb", "alpha"), "preview": ("k_ff", "t_lead", "c_sky", "t_mean")}
+          "hybrid": ("c_hyb", "alpha"), "preview": ("k_ff", "t_lead", "c_sky", "t_mean"),
+          "lqr": ("rho", "q_travel", "w", "v")}
 
 
 def vehicle_digest(vp: VehicleParams | None = None) -> str:

@@ -3,7 +3,8 @@
 Grid search: every candidate drives the same training-stream terrain draws (presets ``TRAIN``, ``--episodes``
 each, ``--seconds`` s at 5 m/s, terrain seed 7); the objective is the mean vibration total value a_v
 (ISO 2631-1, at the floor).  Skyhook, modal skyhook, groundhook and hybrid are searched on their own grids; the
-preview controller's skyhook feedback is the skyhook optimum, its feed-forward gain and lead on a grid.  Where
+preview controller's skyhook feedback is the skyhook optimum, its feed-forward gain and lead on a grid; the LQR's
+effort and travel weights and its Kalman filter's noise levels on a grid (``agents.lqr``).  Where
 the best candidate's value of a parameter is the largest tried, that value doubled (the others the best's) is
 tried too, up to ``EXTEND`` times per parameter, so the optimum is not at the grid's upper edge.  Every
 trial (controller, parameters, objective, a_v per episode, mean actuator power, the commit it ran at), the
@@ -36,15 +37,18 @@ GRIDS = {
     "hybrid": {"c_hyb": (2000.0, 4000.0, 8000.0), "alpha": (0.25, 0.5, 0.75)},
     "preview": {"k_ff": (0.0, 2000.0, 3000.0, 4500.0), "t_lead": (0.0, 0.04),                   # c_sky: skyhook's
                 "t_mean": (0.5, 1.0)},
+    # effort weight, travel weight [1/s^4], the Kalman filter's process / measurement noise (agents.lqr)
+    "lqr": {"rho": (0.1, 0.3, 1.0), "q_travel": (0.0, 1e4, 1e5), "w": (1e-4, 1e-2), "v": (0.1, 1.0)},
 }
 
 
 def make(name: str, params: dict):
     from agents.groundhook import GroundhookController, HybridController
+    from agents.lqr import LQRController
     from agents.preview import PreviewController
     from agents.skyhook import ModalSkyhookController, SkyhookController
     cls = {"skyhook": SkyhookController, "skyhook_modal": ModalSkyhookController, "groundhook": GroundhookController,
-           "hybrid": HybridController, "preview": PreviewController}[name]
+           "hybrid": HybridController, "preview": PreviewController, "lqr": LQRController}[name]
     return cls(**params)
 
 
