@@ -157,9 +157,12 @@ def test_the_weighting_filters_are_the_iso_weightings():
 
 
 def _cost(A, B, Z, W, K, rho, X0) -> float:
-    """sum over k of |z|^2 + rho |u|^2 from each initial state in X0 (columns) under u = -K x (Lyapunov)."""
+    """sum over k of |z|^2 + rho |u|^2 from each initial state in X0 (columns) under u = -K x (Lyapunov; inf
+    where the loop is unstable)."""
     from scipy.linalg import solve_discrete_lyapunov
     Acl = A - B @ K
+    if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1.0:
+        return np.inf
     Zc = Z - W @ K
     P = solve_discrete_lyapunov(Acl.T, Zc.T @ Zc + rho * K.T @ K)
     return float(np.trace(X0.T @ P @ X0))
@@ -175,7 +178,7 @@ def test_the_gain_is_the_riccati_optimum_and_stabilises_the_model(smooth):
     j = _cost(A, B, Z, W, K, rho, X0)
     rng = np.random.default_rng(1)
     for _ in range(4):                  # any other gain near it costs more
-        dK = rng.standard_normal(K.shape) * 0.05 * np.abs(K).max()
+        dK = rng.standard_normal(K.shape) * 0.01 * np.linalg.norm(K) / np.sqrt(K.size)
         assert _cost(A, B, Z, W, K + dK, rho, X0) > j
     assert np.linalg.norm(lqr_gain(smooth, 100 * rho, qt)) < np.linalg.norm(K)   # more effort weight, less gain
     with pytest.raises(ValueError, match=r"lqr_gain.rho = -1.0 is outside the valid range \(0, inf\)"):
