@@ -156,16 +156,17 @@ def test_the_weighting_filters_are_the_iso_weightings():
         assert np.allclose(np.delete(H[:, i, :], i, axis=1), 0.0)
 
 
-def _cost(A, B, Z, W, K, rho, X0) -> float:
-    """sum over k of |z|^2 + rho |u|^2 from each initial state in X0 (columns) under u = -K x (Lyapunov; inf
-    where the loop is unstable)."""
-    from scipy.linalg import solve_discrete_lyapunov
-    Acl = A - B @ K
-    if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1.0:
-        return np.inf
-    Zc = Z - W @ K
-    P = solve_discrete_lyapunov(Acl.T, Zc.T @ Zc + rho * K.T @ K)
-    return float(np.trace(X0.T @ P @ X0))
+def _riccati_by_value_iteration(A, B, Q, R, S, tol=1e-12, max_iter=100000):
+    """The slow, obvious reference: iterate the Riccati difference equation of the cost x'Qx + 2x'Su + u'Ru
+    until P stops changing; the gain of its fixed point."""
+    P = Q.copy()
+    for _ in range(max_iter):
+        G = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + S.T)
+        P_next = Q + A.T @ P @ A - (A.T @ P @ B + S) @ G
+        if np.linalg.norm(P_next - P) <= tol * np.linalg.norm(P):
+            return G
+        P = P_next
+    raise AssertionError("value iteration did not converge")
 
 
 def test_the_gain_is_the_riccati_optimum_and_stabilises_the_model(smooth):
@@ -174,15 +175,39 @@ def test_the_gain_is_the_riccati_optimum_and_stabilises_the_model(smooth):
     A, B, Z, W = weighted_model(smooth, qt)
     assert K.shape == (8, A.shape[0])
     assert np.max(np.abs(np.linalg.eigvals(A - B @ K))) < 1.0
-    X0 = np.random.default_rng(0).standard_normal((A.shape[0], 6))
-    j = _cost(A, B, Z, W, K, rho, X0)
-    rng = np.random.default_rng(1)
-    for _ in range(4):                  # any other gain near it costs more
-        dK = rng.standard_normal(K.shape) * 0.01 * np.linalg.norm(K) / np.sqrt(K.size)
-        assert _cost(A, B, Z, W, K + dK, rho, X0) > j
+    ref = _riccati_by_value_iteration(A, B, Z.T @ Z, rho * np.eye(8) + W.T @ W, Z.T @ W)
+    np.testing.assert_allclose(K, ref, rtol=1e-6, atol=1e-8 * np.abs(ref).max())
     assert np.linalg.norm(lqr_gain(smooth, 100 * rho, qt)) < np.linalg.norm(K)   # more effort weight, less gain
     with pytest.raises(ValueError, match=r"lqr_gain.rho = -1.0 is outside the valid range \(0, inf\)"):
         lqr_gain(smooth, -1.0)
+
+
+def test_the_filter_recovers_the_state_of_the_model_it_observes():
+    """The controller observing the linear model itself (the measured channels, from a state it does not know):
+    its estimate converges to the model's state."""
+    from agents.lqr import COLUMNS, MEASURED
+    from tracked_env.observation import N_BASE_OBS
+    ctl = LQRController(rho=0.3, q_travel=1e4, w=1e-4, v=0.1)
+    A, B, C = ctl.model["A"], ctl.model["B"], ctl.model["C"]
+    x = 0.05 * np.random.default_rng(2).standard_normal(A.shape[0])
+    err = []
+    for k in range(300):
+        o = np.zeros(N_BASE_OBS)
+        o[COLUMNS[MEASURED]] = ctl.model["y0"][MEASURED] + C[MEASURED] @ x
+        a, _ = ctl.predict(o.astype(np.float32), episode_start=np.array([k == 0]))
+        err.append(np.linalg.norm(ctl.x[0, :A.shape[0]] - x) / max(np.linalg.norm(x), 1e-12))
+        x = A @ x + B @ ctl.u[0]
+    assert err[-1] < 0.05 and err[-1] < 0.1 * err[0], (err[0], err[-1])
+
+
+def test_the_tuned_lqr_rides_a_training_draw_better_than_passive():
+    """The whole loop (filter, gain, saturation) on the nonlinear simulator: lower a_v than passive on a training
+    draw of sandy loam (the tuning's first draw)."""
+    from agents.passive import PassiveController
+    from agents.tune_classical import episodes
+    lqr, passive = (episodes(c, ["sandy_loam"], 1, 10.0)[0] for c in (load_controller("lqr"), PassiveController()))
+    assert lqr["a_v"] < passive["a_v"], (lqr["a_v"], passive["a_v"])
+    assert 0 < lqr["actuator_power_w"] < 8 * 5000 * 1.0
 
 
 def test_the_lqr_respects_the_force_limit_and_the_actuator_lag():
