@@ -274,16 +274,19 @@ def test_the_tuned_lqr_is_in_the_committed_study():
     ({"schema_version": 0}, "schema_version = 0"),
     ({"vehicle_digest": "0123456789abcdef"}, "is another vehicle"),
     ("drop_lqr", "no tuned 'lqr'"),
+    ("drop_v", "best['lqr']['v'] = None must be a number"),
 ])
 def test_a_study_from_another_version_or_without_the_lqr_is_exit_2(tmp_path, change, what):
     rec = json.loads(STUDY_FILE.read_text())
     if change == "drop_lqr":
         rec["best"].pop("lqr", None)
+    elif change == "drop_v":
+        rec["best"]["lqr"].pop("v")
     else:
         rec.update(change)
     p = tmp_path / "study.json"
     p.write_text(json.dumps(rec))
-    with pytest.raises(ValueError, match=what):
+    with pytest.raises(ValueError, match=what.replace("[", r"\[").replace("]", r"\]")):
         load_controller(f"lqr:{p}")
     r = subprocess.run([sys.executable, "train.py", "evaluate", "--controllers", f"lqr:{p}", "--episodes", "1"],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
