@@ -111,7 +111,7 @@ def test_evaluate_is_deterministic_and_compare_writes_every_file(tmp_path):
 @pytest.mark.parametrize("args, what", [
     (["train", "--algo", "DQN", "--timesteps", "10"], "not supported"),
     (["train", "--terrain", "moon", "--timesteps", "10"], "not a preset"),
-    (["evaluate", "--controllers", "lqr"], "not known"),
+    (["evaluate", "--controllers", "mpc"], "not known"),
     (["evaluate", "--controllers", "sb3:/nonexistent/folder"], "does not exist"),
     (["evaluate", "--terrain", "moon"], "not a preset"),
 ])

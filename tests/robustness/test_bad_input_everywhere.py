@@ -172,7 +172,7 @@ CLI = [
     (["train", "--terrain", "moon"], "not a preset"),
     (["train", "--out", "/proc/forbidden/x"], "cannot be created"),
     (["evaluate", "--episodes", "0"], "--episodes"),
-    (["evaluate", "--controllers", "lqr"], "not known"),
+    (["evaluate", "--controllers", "mpc"], "not known"),
     (["evaluate", "--target-speed", "-1"], "--target-speed"),
     (["compare", "--train", "--timesteps", "-1"], "--timesteps"),
     (["obstacle", "--speed", "nan"], "speed_mps"),
