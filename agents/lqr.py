@@ -249,12 +249,15 @@ def kalman_gain(model: dict, w: float, v: float, measured=MEASURED) -> np.ndarra
 
 class LQRController:
     """LQR with a Kalman filter on the simulator's linearisation on ``soil``: ``rho`` the effort weight
-    [(m/s^2)^2 per unit command^2], ``w`` / ``v`` process / measurement noise of the filter (scaled units),
-    ``order`` the realisation's states.  ``rho``, ``w`` and ``v`` default to the tuning study's."""
+    [(m/s^2)^2 per unit command^2], ``q_travel`` the weight of the strokes [1/s^4], ``w`` / ``v`` process /
+    measurement noise of the filter (scaled units),
+    ``order`` the realisation's states, ``delta`` the pulse of the finite differences (fraction of the force
+    limit).  ``rho``, ``q_travel``, ``w`` and ``v`` default to the tuning study's."""
     name = "lqr"
 
     def __init__(self, rho: float | None = None, q_travel: float | None = None, w: float | None = None,
-                 v: float | None = None, soil: str = "sandy_loam", order: int = ORDER, study=None):
+                 v: float | None = None, soil: str = "sandy_loam", order: int = ORDER, delta: float = DELTA,
+                 study=None):
         given = {"rho": rho, "q_travel": q_travel, "w": w, "v": v}
         if any(val is None for val in given.values()):
             from agents.study import tuned
@@ -267,7 +270,7 @@ class LQRController:
         from terrains import SOILS
         if soil not in SOILS:
             raise ValueError(f"LQRController.soil = {soil!r} is not a known soil; valid: {sorted(SOILS)}")
-        m = linearise(soil, int(order))
+        m = linearise(soil, int(order), _check("LQRController", "delta", delta, 0.0, 1.0))
         self.model = {k: m[k] for k in ("A", "B", "C", "y0", "dt", "soil")}     # not the env: a small pickle
         self.K = lqr_gain(self.model, self.rho, self.q_travel)
         self.L = kalman_gain(self.model, self.w, self.v)
