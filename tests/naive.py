@@ -988,7 +988,7 @@ def _inward_normal(a, b):
 
 
 def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bottom, v_belt, nodes, j_old,
-                grid, pool, tight=True):
+                grid, pool, tight=True, carry_prev=None):
     """Forces of the soil on the 28 track nodes of one side, the shear-displacement transport and the
     multi-pass write (what ``contact.node_forces`` is meant to compute), from the definitions.
 
@@ -1036,9 +1036,13 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
       line) is written with max semantics at
       ``rut_write_points`` (half width b / 2) of the node's world point (the second record, 0, leaves the
       shear memory as it is).  A write into a tile the full pool cannot allocate is dropped and reported
-      (``full``).  Faster than a memory cell per step (|v| dt >= the memory cell, v the hull's speed over the
-      ground along the heading), the same value also at the points 1, 2, ... memory cells behind the node
-      (against the motion) up to |v| dt: the cells it passed.
+      (``full``).  In motion the write follows the node's path over the step: ds = v dt along the heading (v
+      the hull's speed over the ground along it), from the node's point less ds to the point, the plastic
+      sinkage rising from z0 (the node's record of the step before, ``carry_prev``; where that is 0, z now)
+      to z now.  Per lateral offset m of ``rut_write_points`` a line from (point - ds heading + m cell
+      lateral) along ds heading, sampled at q / n of it (q = 0..n, n = int(|ds| / (cell / 2)) + 2); each
+      sample's nearest memory node whose position projects at s in (0, 1] of the line (s = (node - line
+      start) . heading / ds) takes z0 + s (z - z0).  At rest (|ds| < cell / 1000) the point write above.
     * Rut carry: every node's record for the next step is the larger of its ``rut`` and ``rut_cr``, raised to
       the plastic sinkage where it yields (``rut_carry`` (28,) in the result).
     * Repetitive shear (j_rep > 0, soil): the shear displacement of the soil element is
@@ -1146,13 +1150,28 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
             # the elastic-plastic pressure only (damping is kept out of the multi-pass state)
             z_plastic = nd["delta"] - nd["ps"] / max(nd["k_u"], nd["k_u0"] + nd["a_u"] * nd["delta"])
             res["rut_carry"][n] = max(res["rut_carry"][n], z_plastic)
-            n_sweep = int(abs(v_ground) * dt / mcell)
-            for q in range(n_sweep + 1):
-                back = q * mcell * (1.0 if v_ground >= 0.0 else -1.0)
-                for i, jj in rut_write_points(wpt[0] - back * heading[0], wpt[1] - back * heading[1], lateral,
-                                              0.5 * b, x0, y0, mcell, mnx, mny):
+            ds = v_ground * dt
+            if abs(ds) < 1e-3 * mcell:
+                for i, jj in rut_write_points(wpt[0], wpt[1], lateral, 0.5 * b, x0, y0, mcell, mnx, mny):
                     if not pool.write_max(i, jj, z_plastic, 0.0):
                         res["full"] = True
+            else:
+                zprev = 0.0 if carry_prev is None else float(carry_prev[n])
+                z0 = zprev if zprev > 0.0 else z_plastic
+                n_s = int(abs(ds) / (0.5 * mcell)) + 2
+                hh = np.array([heading[0], heading[1]], float)
+                m_max = int(0.5 * b / mcell)
+                for m in range(-m_max, m_max + 1):
+                    start = wpt[:2] - ds * hh + m * mcell * np.array([lateral[0], lateral[1]], float)
+                    for q in range(n_s + 1):
+                        pt = start + (q / n_s) * ds * hh
+                        i = math.floor((pt[0] - x0) / mcell + 0.5)
+                        jj = math.floor((pt[1] - y0) / mcell + 0.5)
+                        if not (0 <= i < mnx and 0 <= jj < mny):
+                            continue
+                        sf = float((np.array([x0 + i * mcell, y0 + jj * mcell]) - start) @ hh) / ds
+                        if 0.0 < sf <= 1.0 and not pool.write_max(i, jj, z0 + sf * (z_plastic - z0), 0.0):
+                            res["full"] = True
         # shear
         jm = math.hypot(j[0], j[1])
         f_s = np.zeros(3)

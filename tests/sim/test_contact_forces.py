@@ -73,7 +73,8 @@ def check_node_forces(a, shape):
     gv = a["gv"]
     ref = naive.node_forces(a["R"], pos, vel, om, a["ys"], a["b"], a["dt"], (a["hx"], a["hy"]),
                             (a["eyhx"], a["eyhy"]), (a["Sx"], a["Sz"]), wk0[W.v_belt + s], _node_dicts(a["nodes"]),
-                            j_old, tuple(gv), pool)
+                            j_old, tuple(gv), pool,
+                            carry_prev=st0[ST.rut_carry + N_NODES * s:ST.rut_carry + N_NODES * (s + 1)])
     # the node block is read only but for the shear along the belt (the tight side's input)
     others = np.ones(nodes.shape[0], bool)
     others[NR.fl] = False
@@ -313,6 +314,9 @@ def _random_case(rng, full_pool=False):
     tmap, trut, tpmax, tcount = mp.tile_map.copy(), mp.rut[:cap].copy(), mp.p_max[:cap].copy(), mp.count.copy()
     st[ST.j:ST.j + 4 * N_NODES] = rng.normal(size=4 * N_NODES) * 0.03
     st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = rng.uniform(0.0, 1e5, 2 * N_NODES)
+    # the rut records of the substep before (where the path write starts; 0: none)
+    st[ST.rut_carry:ST.rut_carry + 2 * N_NODES] = np.where(rng.random(2 * N_NODES) < 0.8,
+                                                           rng.uniform(0.0, 0.06, 2 * N_NODES), 0.0)
     st[ST.pos:ST.pos + 3] = pos
     vel = R @ np.array([vb + rng.normal() * 0.5, rng.normal() * 0.3, rng.normal() * 0.1])
     om = rng.normal(size=3) * np.array([0.2, 0.2, 0.5])
@@ -328,7 +332,7 @@ def test_node_forces_on_random_blocks_both_walks_gaps_off_map_rigid_soft_yieldin
     seen = dict(fwd=0, bwd=0, off_after=0, gap_after=0, rigid=0, soft=0, yld=0, front=0, wrap=0, clipped=0,
                 full=0, lateral=0)
     for trial in range(160):
-        a, shape = _random_case(rng, full_pool=(trial % 8 == 7))
+        a, shape = _random_case(rng, full_pool=(trial % 4 == 3))
         ref, status = check_node_forces(a, shape)
         nd = a["nodes"]
         vb = a["wk"][W.v_belt + a["s"]]
@@ -353,7 +357,7 @@ def test_node_forces_on_random_blocks_both_walks_gaps_off_map_rigid_soft_yieldin
                 pts = naive.rut_write_points(wpt[0], wpt[1], (a["eyhx"], a["eyhy"]), 0.5 * a["b"], gv[0], gv[1],
                                              gv[2], int(gv[3]), int(gv[4]))
                 seen["clipped"] += len(pts) < 2 * int(0.5 * a["b"] / gv[2]) + 1
-    assert all(v >= 10 for v in seen.values()), seen
+    assert all(v >= 10 for v in seen.values()), str(seen)
 
 
 # =========================================================================================================

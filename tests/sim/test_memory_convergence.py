@@ -1,25 +1,30 @@
 """The soil memory is converged in the step and in its grid: seat comfort on multi-pass sandy loam.
 
-The ride on soft soil depends on how the rut each node leaves is remembered.  Two things made it move with dt
-and with the grid before (``benchmarks/convergence.py --memory-refine K``; the README's convergence
-section): a node read back only a bilinear blend of the rut it had written at the nearest grid node, so it
-reloaded on the virgin curve and crept deeper every substep (a_v +5 % at 2 ms against 0.5 ms), and the 5 cm
-memory grid under-resolved the ruts the rear wheels run in (a_v 10 % low at 5 cm against a 6 mm grid).
-Now every node carries the rut it stood on with the ground (``contact.node_soil``: ``rut_carry``) and the
-memory lives on a grid ``MEMORY_REFINE`` (4) times finer than the elevation's.
+The ride on soft soil depends on how the rut each node leaves is remembered.  Three things made it move with
+dt and with the memory grid before (``benchmarks/convergence.py --memory-refine K``; the README's
+convergence section):
+
+- a node read back only a bilinear blend of the rut it had written at the nearest grid node, so it reloaded
+  on the virgin curve and crept deeper every substep: now every node carries the rut it stood on with the
+  ground (``contact.node_soil``: ``rut_carry``);
+- a memory node kept the largest of the samples written into its cell, a bias that grows with the samples
+  per cell (the smaller v dt against the cell): a_v 5 % low at 0.5 ms against 2 ms on a 1.25 cm grid, 15 %
+  on the 5 cm grid.  Now a yielding node writes along its path over the substep the sinkage it had at each
+  memory node (``contact.write_trace``);
+- the memory lived on the 5 cm elevation grid: now on its own grid, ``MEMORY_REFINE`` (4) nodes per cell
+  (with the path write the comfort no longer depends on it: 5 cm to 6 mm within 0.2 %; static sinkage does,
+  the validation table).
 
 What is asserted, passive at 5 m/s on an ISO 8608 class C strip of sandy loam (one draw, 2 s settle, 8 s
 evaluated; seat a_w,z and the env's a_v weighted offline from the logged seat accelerations, the same
-weighting for every run).  The reference is the finest run: 0.5 ms on a memory grid twice as fine (6 mm).
+weighting for every run), each within 1 % of the finest run (0.5 ms on a 6 mm memory grid; measured spread
+over 2 / 0.5 ms and 5 cm ... 6 mm: a_v 0.4136-0.4143, a_w,z 0.2480-0.2491):
 
-- the reference is converged in the step: 2 ms on the same fine grid within 2 % (measured 1.5 / 1.3 %);
-- the default (2 ms, the default memory grid) within 2 % of the reference (measured +0.9 / +1.0 %).
+- 2 ms on the same fine grid (the step);
+- 2 ms on the default grid (the default);
+- 0.5 ms on the default grid, and 2 ms on the elevation grid (``memory_refine=1``): the grid.
 
-Both fail without the carried rut, and the second with the memory on the elevation grid
-(``memory_refine=1``: a_v -10 %).  Not asserted, and measured: at 0.5 ms the default 1.25 cm grid is 5 % low
-(a_v 0.389 against 0.410): a memory node keeps the largest of the samples written into it, and the more
-samples per node (the smaller v dt against the cell), the more that maximum over the node's cell exceeds
-the rut at the node; a step below 2 ms wants ``memory_refine=8`` (README, convergence section).
+Without the path write the third fails (-5 %), without the carried rut the first two (a_w,z +6 %).
 """
 import functools
 import math
@@ -39,7 +44,7 @@ pytestmark = pytest.mark.slow
 SPEED = 5.0          # [m/s]
 SETTLE_S = 2.0
 SECONDS = 8.0
-TOL = 0.02
+TOL = 0.01
 AXES = ("x", "y", "z", "roll", "pitch")    # the env's a_v (comfort factors 1, 1, 1, 0.63, 0.40)
 
 
@@ -76,16 +81,13 @@ def comfort_of(dt: float, memory_refine: int = MEMORY_REFINE) -> dict:
 
 
 REF = (5e-4, 2 * MEMORY_REFINE)
+CASES = {"2 ms, fine grid": (2e-3, 2 * MEMORY_REFINE), "2 ms, default grid": (2e-3, MEMORY_REFINE),
+         "0.5 ms, default grid": (5e-4, MEMORY_REFINE), "2 ms, elevation grid": (2e-3, 1)}
 
 
 @pytest.mark.parametrize("metric", ["a_wz", "a_v"])
-def test_the_reference_is_converged_in_the_step(metric):
-    ref, coarse = comfort_of(*REF)[metric], comfort_of(2e-3, REF[1])[metric]
+@pytest.mark.parametrize("case", list(CASES))
+def test_within_1_percent_of_the_finest_run(case, metric):
+    ref, got = comfort_of(*REF)[metric], comfort_of(*CASES[case])[metric]
     assert 0.1 < ref < 2.0                               # a class C road on soft soil, passive
-    assert abs(coarse / ref - 1.0) <= TOL, (coarse, ref)
-
-
-@pytest.mark.parametrize("metric", ["a_wz", "a_v"])
-def test_the_default_step_and_memory_grid_are_within_2_percent_of_the_reference(metric):
-    default, ref = comfort_of(2e-3)[metric], comfort_of(*REF)[metric]
-    assert abs(default / ref - 1.0) <= TOL, (default, ref)
+    assert abs(got / ref - 1.0) <= TOL, (got, ref)

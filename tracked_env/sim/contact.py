@@ -48,6 +48,48 @@ def write_rut(tmap, trut, tpmax, tcount, gv, x, y, eyx, eyy, half_width, delta, 
 
 
 @njit_inline
+def write_trace(tmap, trut, tpmax, tcount, gv, x, y, hx, hy, eyx, eyy, half_width, ds, z0, z1):
+    """Multi-pass update along the path a yielding node took over the substep: it moved ``ds`` [m] along the
+    hull's heading (hx, hy) (signed; world, horizontal) to the world point (x, y), its plastic sinkage rising
+    from z0 to z1 [m].  Every memory-grid node the path passes (across the track width: lines one memory
+    cell apart along the lateral unit vector (eyx, eyy), each sampled every half cell, a sample's nearest
+    node) whose position along the heading lies in (0, 1] of the step takes the sinkage the node had there,
+    z0 + s (z1 - z0), with max semantics: the rut a memory node keeps is the node's at the memory node, not
+    the largest of the samples written into its cell (a bias that would grow with the samples per cell, the
+    smaller v dt).  At rest (|ds| below a thousandth of a cell) the point write ``write_rut``.  False when the
+    state pool is full."""
+    cell = gv[5]
+    if abs(ds) < 1e-3 * cell:
+        return write_rut(tmap, trut, tpmax, tcount, gv, x, y, eyx, eyy, half_width, z1, 0.0)
+    nx = int(gv[6])
+    ny = int(gv[7])
+    nb = int(half_width / cell)
+    ns = int(abs(ds) / (0.5 * cell)) + 2
+    ok = True
+    for m in range(-nb, nb + 1):
+        ox = x - ds * hx + m * cell * eyx
+        oy = y - ds * hy + m * cell * eyy
+        li = -1
+        lj = -1
+        for q in range(ns + 1):
+            f = q / ns
+            ii = int(math.floor((ox + f * ds * hx - gv[0]) / cell + 0.5))
+            jj = int(math.floor((oy + f * ds * hy - gv[1]) / cell + 0.5))
+            if ii == li and jj == lj:
+                continue
+            li = ii
+            lj = jj
+            if ii < 0 or ii >= nx or jj < 0 or jj >= ny:
+                continue
+            sf = ((gv[0] + ii * cell - ox) * hx + (gv[1] + jj * cell - oy) * hy) / ds
+            if sf <= 0.0 or sf > 1.0:
+                continue
+            if not tile_write_max(tmap, trut, tpmax, tcount, ii, jj, z0 + sf * (z1 - z0), 0.0):
+                ok = False
+    return ok
+
+
+@njit_inline
 def _off_map_node(nodes, nidx):
     nodes[NR.soil, nidx] = -1.0
     nodes[NR.delta, nidx] = -1.0
@@ -370,8 +412,10 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
     for step_i in range(N_NODES):
         nidx = step_i if order_fwd else N_NODES - 1 - step_i
         st[ST.ps_prev + s * N_NODES + nidx] = nodes[NR.ps, nidx]
-        # the rut under the node for the next substep's carry (the plastic sinkage below raises it)
+        # the rut under the node for the next substep's carry (the plastic sinkage below raises it); the last
+        # substep's record starts the path the multi-pass write interpolates along
         cidx = ST.rut_carry + s * N_NODES + nidx
+        z_prev = st[cidx]
         st[cidx] = nodes[NR.rut, nidx] if nodes[NR.rut, nidx] > nodes[NR.rut_cr, nidx] else nodes[NR.rut_cr, nidx]
         if N_SEG <= nidx <= LAST_VERTEX and nodes[NR.soil, nidx] >= 0.0:
             # mean sinkage over the bottom run, first to last road wheel vertex (Bekker's plate length): the
@@ -413,17 +457,12 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
                 cidx = ST.rut_carry + s * N_NODES + nidx
                 if zp > st[cidx]:
                     st[cidx] = zp
-                if not write_rut(tmap, trut, tpmax, tcount, gv, wx, wy, eyhx, eyhy, 0.5 * b, zp, 0.0):
+                # along the node's path over the substep (the hull's motion over the ground), from its last
+                # record (0: none, the path starts at its sinkage now) to its plastic sinkage now
+                z0 = z_prev if z_prev > 0.0 else zp
+                if not write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, hx, hy, eyhx, eyhy, 0.5 * b, vfw * dt,
+                                   z0, zp):
                     status |= STATUS_STATE_FULL
-                # faster than a memory cell per substep: also the cells the node passed since the last one
-                # (its footprint behind it), so that no memory node along the path is skipped
-                n_sw = int(abs(vfw) * dt / gv[5])
-                if n_sw > 0:
-                    sg = gv[5] if vfw >= 0.0 else -gv[5]
-                    for q in range(1, n_sw + 1):
-                        if not write_rut(tmap, trut, tpmax, tcount, gv, wx - q * sg * hx, wy - q * sg * hy, eyhx,
-                                         eyhy, 0.5 * b, zp, 0.0):
-                            status |= STATUS_STATE_FULL
             w_len = lf + lr
             wk[W.wsum + s] += w_len
             if nodes[NR.delta, nidx] > wk[W.sink_max + s]:
