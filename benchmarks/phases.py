@@ -50,7 +50,7 @@ def _cycles(typingctx):
 
 @njit(error_model="numpy", _nrt=False)
 def substeps_timed(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
-                   tcount, out, span_tol, span_iter, wk, backup, opts, cyc, row0):
+                   tcount, bmap, brut, bshear, out, span_tol, span_iter, wk, backup, opts, cyc, row0):
     """``vehicle_substeps`` (no divergence handling) with the cycles of each phase of substep ``i`` in
     ``cyc[row0 + i]``."""
     status = int(out[OT.status])
@@ -95,14 +95,14 @@ def substeps_timed(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_t
             T, Tn, Sx, Sz, vx0, vz0 = track_nodes(prm, st, s, wk, nodes, out, 1.0 / dt)
             t1 = _cycles()
             status |= node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale, soil_table,
-                                gv, tmap, trut, lut)
+                                gv, tmap, trut, bmap, brut, lut)
             t2 = _cycles()
             bearing_fractions(nodes, vfw, beta, prm[PA.shoe_half])
             t3 = _cycles()
             track_spans(st, s, Tn, b, nodes, dt, span_tol, span_iter, wk, out, R, ys, lut)
             t4 = _cycles()
             status |= node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv,
-                                  tmap, trut, tpmax, tcount, out, prm[PA.tight], lut)
+                                  tmap, trut, tpmax, tcount, bmap, bshear, out, prm[PA.tight], lut)
             t5 = _cycles()
             track_tension_forces(prm, st, s, T, R, nodes, wk, out, Sx, Sz, vx0, vz0, ys)
             contact_summary(s, wk, out)
@@ -159,8 +159,8 @@ def _sim(soil: str, speed: float, seconds: float, soil_functions: str):
 def _call(sim, k: int, cyc: np.ndarray, row0: int) -> None:
     b, e = sim.bank, 0
     substeps_timed(sim.params[e], sim.state[e], sim._cmd[e], sim.dt, k, b.elev[0], b.soil_index[0], b.soil_scale[0],
-                   b.soil_table[0], b.gv[0], sim.tmap[e], sim.trut[e], sim.tpmax[e], sim.tcount[e:e + 1], sim.out[e],
-                   sim.span_tol, sim.span_iter, sim._work[e], sim._backup[e], sim.opts, cyc, row0)
+                   b.soil_table[0], b.gv[0], sim.tmap[e], sim.trut[e], sim.tpmax[e], sim.tcount[e:e + 1],
+                   b.btmap[0], b.btrut, b.btshear, sim.out[e], sim.span_tol, sim.span_iter, sim._work[e], sim._backup[e], sim.opts, cyc, row0)
 
 
 def phase_split(soil: str = "sandy_loam", seconds: float = 4.0, speed: float = 5.0,

@@ -14,6 +14,9 @@ purpose re-records them (``python tests/test_bitwise.py`` prints the current val
 Issue 14 made the lookup tables the default soil functions (``soil_functions="lut"``, tracked_env/sim/lut.py):
 the digests below are those of the exact (libm) path, which every case here selects explicitly, so they stay
 the recorded ones; ``python tests/test_bitwise.py --lut`` prints the digests of the default (table) path.
+Issue 14 (item 7) shares a terrain's old ruts read-only between the vehicles on it instead of copying them
+into every vehicle's pool; the pools are hashed as ``Simulator.merged_pools`` lays them out (one pool per
+vehicle holding both, the former layout), so the recorded digests stand unchanged.
 """
 from __future__ import annotations
 
@@ -49,8 +52,10 @@ def _feed(h, *arrays) -> None:
 
 
 def _feed_sim(h, sim) -> None:
-    n = int(sim.tcount.max()) if sim.tcount.size else 0
-    _feed(h, sim.state, sim.out, sim.tmap, sim.tcount, sim.trut[:, :n], sim.tpmax[:, :n])
+    # the multi-pass state as one pool per vehicle holding its terrain's old ruts and its own tiles (the
+    # layout before the bank shared the old ruts: the same bytes as then)
+    tmap, tcount, trut, tshear = sim.merged_pools()
+    _feed(h, sim.state, sim.out, tmap, tcount, trut, tshear)
 
 
 def single_digest(preset: str, n_steps: int = 120) -> str:

@@ -275,7 +275,7 @@ class VehicleBatch:
             b = s.bank
             p = s.params                                # each vehicle's own geometry (set_vehicle)
             preview_batch(st, out, p[:, PA.ground_z], p[:, PA.wheel_static], p[:, PA.gauge], cfg.preview_points,
-                          cfg.preview_step_m, s.slot, b.elev, b.gv, s.tmap, s.trut, self._preview)
+                          cfg.preview_step_m, s.slot, b.elev, b.gv, s.tmap, s.trut, b.btmap, b.btrut, self._preview)
             o[:, lay["preview"]] = self._preview / PREVIEW_FIELD[2]
         if cfg.previous_action:
             o[:, lay["previous_action"]] = self.last_action

@@ -15,7 +15,7 @@ from typing import Any
 from tracked_env.jit import njit
 from tracked_env.sim import layout as L
 from tracked_env.sim.soil import bilinear, grid_cell
-from tracked_env.sim.state import tile_bilinear
+from tracked_env.sim.state import rut_bilinear
 
 OBS_FIELDS: tuple[tuple[str, int, float | None, str, str], ...] = (
     ("hull_vz", 1, 1.0, "m/s", "hull vertical velocity (world z)"),
@@ -147,8 +147,10 @@ def finite_clipped32(o, limit, res):
 
 
 @njit
-def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, elev, gv, tmap, trut, result):
-    """Surface height (with each vehicle's own ruts) ahead of the left and right track, relative to the
+def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, elev, gv, tmap, trut, btmap, btrut,
+                  result):
+    """Surface height (with each vehicle's own ruts over its terrain's shared old ruts ``btmap``, ``btrut``:
+    ``state.rut_bilinear``) ahead of the left and right track, relative to the
     hull's ground line, at ``n_points`` points ``step_m`` apart beyond the first road wheel [m]; 0 off the
     map.  ``result`` (n, 2 n_points)."""
     for e in range(state.shape[0]):
@@ -167,5 +169,6 @@ def preview_batch(state, out, ground_z, x_first, gauge, n_points, step_m, slot, 
                 ii, jj, tx, ty = grid_cell(gv[k], px, py)
                 v = 0.0
                 if ii >= 0:
-                    v = bilinear(elev[k], ii, jj, tx, ty) - tile_bilinear(tmap[e], trut[e], ii, jj, tx, ty) - zg
+                    v = (bilinear(elev[k], ii, jj, tx, ty)
+                         - rut_bilinear(tmap[e], trut[e], btmap[k], btrut, ii, jj, tx, ty) - zg)
                 result[e, side * n_points + i] = v

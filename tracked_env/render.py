@@ -117,8 +117,7 @@ def heights(terrain, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
 
 
 def _node_ruts(state, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    slot = state.tile_map[i >> 5, j >> 5]
-    return np.where(slot >= 0, state.rut[np.maximum(slot, 0), i & 31, j & 31], 0.0)
+    return state.values(i, j, "rut")           # own ruts over the terrain's old ones (``state.base``)
 
 
 def ruts(terrain, state, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:

@@ -169,12 +169,16 @@ def test_preview_batch_matches_the_surface_ahead_of_each_track():
     x_first = rng.uniform(0.3, 1.0, n)
     gauge = rng.uniform(1.2, 2.0, n)
     res = np.zeros((n, 2 * n_pts))
-    preview_batch(state, out, ground_z, x_first, gauge, n_pts, step_m, slot, bank.elev, bank.gv, tmap, trut, res)
+    # each vehicle's own ruts over its terrain's old ones (mixed_offroad comes with ruts: the bank shares them)
+    assert bank.btmap[1].max() >= 0 and tr[1].base_state.dense().max() > 0.01
+    preview_batch(state, out, ground_z, x_first, gauge, n_pts, step_m, slot, bank.elev, bank.gv, tmap, trut,
+                  bank.btmap, bank.btrut, res)
     for e in range(n):
         t = tr[slot[e]]
         ref = naive.preview(state[e, L.ST.pos], state[e, L.ST.pos + 1], state[e, L.ST.pos + 2], out[e, L.OT.euler + 2],
                             ground_z[e], x_first[e], gauge[e], n_pts, step_m, t.elevation.astype(np.float64),
-                            pools[e].dense(t.shape), t.origin[0], t.origin[1], t.cell_m)
+                            np.maximum(pools[e].dense(t.shape), t.base_state.dense("rut")), t.origin[0],
+                            t.origin[1], t.cell_m)
         np.testing.assert_allclose(res[e], ref, rtol=1e-12, atol=1e-12)
     assert np.any(res == 0.0) and np.any(res != 0.0)      # some points fell off the map, most did not
 

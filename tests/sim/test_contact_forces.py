@@ -21,7 +21,7 @@ from tracked_env.sim import contact, hull, hull_frame, running_gear, track
 from tracked_env.sim.layout import (NODE, NR, OUT, N_NODE_ROWS, N_NODES, N_OUT, N_STATE, N_WHEELS, N_WORK, OT, ST,
                                     W)
 from tracked_env.sim.simulator import Simulator
-from tracked_env.sim.state import MultiPassState, TILE
+from tracked_env.sim.state import MultiPassState, TILE, no_shared_tiles
 from tracked_env.sim.step import V_UNLOAD
 
 RTOL = 1e-10
@@ -55,6 +55,14 @@ def _pool_of(tmap, trut, tpmax, tcount, shape):
     return pool
 
 
+def _shared(a, tmap):
+    """(bmap, bshear) of a case: the simulator slot's shared old ruts, or none."""
+    if "bmap" in a:
+        return a["bmap"], a["bshear"]
+    bm, _, bs = no_shared_tiles(tmap.shape)
+    return bm, bs
+
+
 def check_node_forces(a, shape):
     """Run the kernel on copies of the argument dict ``a`` and the reference on the same inputs; compare
     every output.  ``shape`` the terrain grid (nx, ny).  Returns (reference result, kernel status)."""
@@ -66,7 +74,7 @@ def check_node_forces(a, shape):
         pos, vel, om = a["pos"].copy(), a["vel"].copy(), a["om"].copy()
     status = contact.node_forces(a["R"], pos, vel, om, st, s, a["ys"], a["b"], a["dt"], a["hx"], a["hy"],
                                  a["eyhx"], a["eyhy"], a["Sx"], a["Sz"], nodes, wk, a["gv"], tmap, trut, tpmax,
-                                 tcount, out, 1.0)
+                                 tcount, *_shared(a, tmap), out, 1.0)
     st0, wk0, out0 = a["st"], a["wk"], a["out"]
     pool = _pool_of(a["tmap"], a["trut"], a["tpmax"], a["tcount"], shape)
     j_old = st0[ST.j + 2 * N_NODES * s:ST.j + 2 * N_NODES * (s + 1)].reshape(N_NODES, 2)
@@ -143,6 +151,7 @@ def substep_cases(sim):
     elev, sidx, sscale, table, gv = bk.elev[k], bk.soil_index[k], bk.soil_scale[k], bk.soil_table[k], bk.gv[k]
     tmap, trut, tpmax = sim.tmap[e].copy(), sim.trut[e].copy(), sim.tpmax[e].copy()
     tcount = sim.tcount[e:e + 1].copy()
+    bmap, brut, bshear = bk.btmap[k], bk.btrut, bk.btshear     # the slot's shared old ruts
     wk = np.zeros(N_WORK)
     out = np.zeros(N_OUT)
     R = np.zeros((3, 3))
@@ -160,15 +169,16 @@ def substep_cases(sim):
     for s in range(2):
         ys = 0.5 * prm[PA.gauge] * (1 if s == 0 else -1)
         T, Tn, Sx, Sz, vx0, vz0 = track.track_nodes(prm, st, s, wk, nodes, out, 1.0 / dt)
-        contact.node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, sidx, sscale, table, gv, tmap, trut)
+        contact.node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, sidx, sscale, table, gv, tmap, trut, bmap,
+                          brut)
         contact.bearing_fractions(nodes, vfw, beta, prm[PA.shoe_half])
         track.track_spans(st, s, Tn, b, nodes, dt, sim.span_tol, sim.span_iter, wk, out, R, ys)
         cases.append(dict(R=R.copy(), st=st.copy(), s=s, ys=ys, b=b, dt=dt, hx=hx, hy=hy, eyhx=eyhx, eyhy=eyhy,
                           Sx=Sx, Sz=Sz, nodes=nodes.copy(), wk=wk.copy(), out=out.copy(), gv=gv, tmap=tmap.copy(),
-                          trut=trut.copy(), tpmax=tpmax.copy(), tcount=tcount.copy()))
+                          trut=trut.copy(), tpmax=tpmax.copy(), tcount=tcount.copy(), bmap=bmap, bshear=bshear))
         contact.node_forces(R, st[ST.pos:ST.pos + 3], st[ST.vel:ST.vel + 3], st[ST.omega:ST.omega + 3], st, s,
-                            ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv, tmap, trut, tpmax, tcount, out,
-                            prm[PA.tight])
+                            ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv, tmap, trut, tpmax, tcount, bmap,
+                            bshear, out, prm[PA.tight])
         track.track_tension_forces(prm, st, s, T, R, nodes, wk, out, Sx, Sz, vx0, vz0, ys)
         contact.contact_summary(s, wk, out)
     # the replica is the simulator's substep: its contact outputs agree bitwise with one real substep
@@ -383,7 +393,8 @@ def _call(nodes, st, wk, vel, om=np.zeros(3), s=0, b=0.3, R=np.eye(3), Sx=2.0, S
     gv = np.array([100.0, 100.0, 0.05, 4, 4])                 # far away: no rut writes land on it
     hx, hy, eyhx, eyhy = hull.heading(R)
     status = contact.node_forces(R, np.zeros(3), vel, om, st, s, 0.8, b, 1e-3, hx, hy, eyhx, eyhy, Sx, Sz, nodes,
-                                 wk, gv, mp.tile_map, mp.rut, mp.p_max, mp.count, out, 1.0)
+                                 wk, gv, mp.tile_map, mp.rut, mp.p_max, mp.count, *no_shared_tiles(mp.tile_map.shape)[::2],
+                                 out, 1.0)
     return status, out
 
 
@@ -474,7 +485,7 @@ def test_everything_the_soil_pushes_lands_on_the_wheels_or_the_hull():
         nd = a["nodes"].copy()
         contact.node_forces(a["R"], a["pos"], a["vel"], a["om"], st, s, a["ys"], a["b"], a["dt"], a["hx"], a["hy"],
                             a["eyhx"], a["eyhy"], a["Sx"], a["Sz"], nd, wk, a["gv"], a["tmap"].copy(),
-                            a["trut"].copy(), a["tpmax"].copy(), a["tcount"].copy(), out, 1.0)
+                            a["trut"].copy(), a["tpmax"].copy(), a["tcount"].copy(), *_shared(a, a["tmap"]), out, 1.0)
         fw = slice(W.Fw + 15 * s, W.Fw + 15 * (s + 1))
         got = (wk[fw] - a["wk"][fw]).reshape(5, 3).sum(axis=0) + wk[W.Fh:W.Fh + 3] - a["wk"][W.Fh:W.Fh + 3]
         g = slice(OT.ground_force, OT.ground_force + 3)

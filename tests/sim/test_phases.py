@@ -15,7 +15,7 @@ import naive
 from tracked_env.params import PA, SoilParams, VehicleParams, pack_soil, pack_vehicle
 from tracked_env.sim import contact, driver, hull, running_gear, track
 from tracked_env.sim.layout import CM, N_CMD, N_NODE_ROWS, N_NODES, N_OUT, N_STATE, N_WORK, NR, OT, ST, W
-from tracked_env.sim.state import MultiPassState
+from tracked_env.sim.state import MultiPassState, no_shared_tiles
 
 RTOL = 1e-12
 
@@ -497,6 +497,12 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
     vp = VehicleParams()
     prm = pack_vehicle(vp)
     elev, sidx, sscale, table, gv, mp, rut = _terrain(rng)
+    none = MultiPassState.zeros(rut.shape, capacity=1)
+    # a second state, deeper than the first in half its nodes, shallower in the other half
+    mp2 = MultiPassState.zeros(rut.shape, capacity=64)
+    mp2.write_dense(np.where(rng.random(rut.shape) < 0.5, rut * rng.uniform(1.0, 2.0, rut.shape), 0.5 * rut))
+    rut_both = np.maximum(rut, mp2.dense("rut").astype(np.float64))
+    assert np.any(rut_both > rut) and np.any((rut_both == rut) & (rut > 0))
     dt = 1e-3
     b = vp.track_width
     seen = {"rigid": 0, "soil": 0, "rut": 0, "yld": 0, "interior": 0, "above": 0}
@@ -516,10 +522,14 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
         st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = dprev.ravel()
         v_belt = float(rng.uniform(-6.0, 6.0))
         wk[W.v_belt + side] = v_belt
+        # the ruts in the vehicle's own pool, in the terrain slot's shared pool, or split over both (the
+        # kernel reads the larger of the two per node)
+        own, shared, rut_ref = (mp, none, rut) if trial % 3 == 0 else (none, mp, rut) if trial % 3 == 1 else \
+            (mp2, mp, rut_both)
         status = contact.node_soil(R, pos, st, side, ys, b, dt, nodes, wk, elev, sidx, sscale, table, gv,
-                                   mp.tile_map, mp.rut)
+                                   own.tile_map, own.rut, shared.tile_map, shared.rut)
         assert status == 0
-        ref = naive.node_soil(R, pos, ys, xz, normals, elev.astype(np.float64), sidx, sscale, SOILS, rut,
+        ref = naive.node_soil(R, pos, ys, xz, normals, elev.astype(np.float64), sidx, sscale, SOILS, rut_ref,
                               gv[0], gv[1], gv[2], b, dprev[side], dt, v_belt)
         for n, r in enumerate(ref):
             assert r is not None
@@ -574,7 +584,7 @@ def test_node_soil_keq_is_kc_over_b_plus_kphi_times_the_node_scale():
     R = np.eye(3)
     pos = np.array([0.0, 0.0, 0.25 - vp.ground_z - 0.02])          # bottom run 2 cm deep
     contact.node_soil(R, pos, st, 0, 0.8, vp.track_width, 1e-3, nodes, wk, elev, sidx, sscale, table, gv,
-                      mp.tile_map, mp.rut)
+                      mp.tile_map, mp.rut, *no_shared_tiles(mp.tile_map.shape)[:2])
     keq = (sp.k_c / vp.track_width + sp.k_phi) * 1.25
     assert np.allclose(nodes[NR.k_eq], keq, rtol=1e-15)
     assert np.allclose(nodes[NR.delta, 5:26], 0.02, atol=1e-15)
@@ -591,7 +601,7 @@ def test_node_soil_off_the_map_is_flagged_and_carries_no_pressure():
     track.track_nodes(pr, st, 0, wk, nodes, np.zeros(N_OUT), 1e3)
     pos = np.array([gv[0] + 0.3, gv[1] + 1.0, 0.85])      # the front of the vehicle on the map, the rear off it
     status = contact.node_soil(np.eye(3), pos, st, 0, 0.0, vp.track_width, 1e-3, nodes, wk, elev, sidx,
-                               sscale, table, gv, mp.tile_map, mp.rut)
+                               sscale, table, gv, mp.tile_map, mp.rut, *no_shared_tiles(mp.tile_map.shape)[:2])
     wx = pos[0] + nodes[NR.x]
     off = wx < gv[0]
     assert status == 2 and off.any() and (~off).any()

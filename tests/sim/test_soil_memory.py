@@ -19,7 +19,7 @@ from tracked_env.params import VehicleParams, pack_soil
 from tracked_env.sim import contact, hull
 from tracked_env.sim import soil as K
 from tracked_env.sim.layout import N_NODE_ROWS, N_NODES, N_OUT, N_STATE, N_WORK, NR, OT, ST, W
-from tracked_env.sim.state import TILE, MultiPassState
+from tracked_env.sim.state import TILE, MultiPassState, no_shared_tiles
 
 B = 0.3
 MEMORY_SOILS = [k for k, s in SOILS.items() if not s.rigid and s.A_u > 0]
@@ -234,7 +234,7 @@ def test_node_forces_writes_wongs_rut_and_the_exit_shear_and_reads_the_residual_
         st, nodes, wk, out = a["st"].copy(), a["nodes"].copy(), a["wk"].copy(), np.zeros(N_OUT)
         status = contact.node_forces(a["R"], a["pos"], a["vel"], a["om"], st, s, a["ys"], a["b"], a["dt"],
                                      a["hx"], a["hy"], a["eyhx"], a["eyhy"], a["Sx"], a["Sz"], nodes, wk, a["gv"],
-                                     tmap, trut, tpmax, tcount, out, 1.0)
+                                     tmap, trut, tpmax, tcount, *no_shared_tiles(tmap.shape)[::2], out, 1.0)
         assert status == 0
         pool = naive.TilePool(64)
         slots = {int(mp.tile_map[ti, tj]): (int(ti), int(tj)) for ti, tj in zip(*np.nonzero(mp.tile_map >= 0))}
@@ -264,7 +264,8 @@ def test_node_forces_writes_wongs_rut_and_the_exit_shear_and_reads_the_residual_
         out2 = np.zeros(N_OUT)
         contact.node_forces(a["R"], a["pos"], a["vel"], a["om"], a["st"].copy(), s, a["ys"], a["b"], a["dt"],
                             a["hx"], a["hy"], a["eyhx"], a["eyhy"], a["Sx"], a["Sz"], nodes2, a["wk"].copy(), a["gv"],
-                            mp.tile_map.copy(), mp.rut.copy(), mp.shear.copy(), mp.count.copy(), out2, 1.0)
+                            mp.tile_map.copy(), mp.rut.copy(), mp.shear.copy(), mp.count.copy(),
+                            *no_shared_tiles(mp.tile_map.shape)[::2], out2, 1.0)
         seen["memory"] += abs(out2[OT.thrust + s] - out[OT.thrust + s]) > 1e-6 * ref["scale_F"]
     assert seen["exit_write"] >= 20 and seen["yld"] >= 20 and seen["memory"] >= 20, seen
 
@@ -303,7 +304,7 @@ def test_node_soil_takes_wongs_stiffness_of_the_rut_under_each_node_as_the_refer
         st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = dprev.ravel()
         wk[W.v_belt + side] = 1.0
         assert contact.node_soil(R, pos, st, side, ys, b, 1e-3, nodes, wk, elev, sidx, sscale, table, gv,
-                                 mp.tile_map, mp.rut) == 0
+                                 mp.tile_map, mp.rut, *no_shared_tiles(mp.tile_map.shape)[:2]) == 0
         ref = naive.node_soil(R, pos, ys, xz, normals, elev.astype(np.float64), sidx, sscale, soils, rut, x0, y0,
                               cell, b, dprev[side], 1e-3, 1.0)
         for n, r in enumerate(ref):

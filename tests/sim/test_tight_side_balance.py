@@ -10,6 +10,7 @@ from tracked_env.sim import contact, driver, track
 from tracked_env.sim import layout as L
 from tracked_env.sim.layout import CM, N_CMD, N_NODES, N_OUT, N_STATE, N_WORK, NR, OT, ST, W
 from tracked_env.sim.simulator import Simulator
+from tracked_env.sim.state import no_shared_tiles
 
 from tests.sim.test_contact_forces import _random_case
 
@@ -50,7 +51,8 @@ def test_contact_and_tension_together_put_exactly_the_ground_force_on_the_bodies
         nodes = a["nodes"].copy()
         contact.node_forces(a["R"], a["pos"], a["vel"], a["om"], st, s, a["ys"], a["b"], a["dt"], a["hx"], a["hy"],
                             a["eyhx"], a["eyhy"], a["Sx"], a["Sz"], nodes, wk, a["gv"], a["tmap"].copy(),
-                            a["trut"].copy(), a["tpmax"].copy(), a["tcount"].copy(), out, 1.0)
+                            a["trut"].copy(), a["tpmax"].copy(), a["tcount"].copy(),
+                            *no_shared_tiles(a["tmap"].shape)[::2], out, 1.0)
         n_shear += int(np.abs(nodes[NR.fl, 5:]).max() > 1.0 and np.abs(nodes[NR.fl, :5]).max() > 1.0)
         T = float(rng.uniform(0.0, 2e4))
         track.track_tension_forces(prm, st, s, T, np.ascontiguousarray(a["R"]), nodes, wk, out, a["Sx"], a["Sz"],

@@ -18,7 +18,7 @@ from tracked_env.sim.layout import (LAST_VERTEX, NR, N_FRONT, N_NODES, N_SEG, N_
                                     STATUS_STATE_FULL, W)
 from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, nearest_node,
                                   contact_pressure, plastic_sinkage, reload_stiffness, repeated_shear, soil_row)
-from tracked_env.sim.state import tile_bilinear, tile_nearest, tile_write_max
+from tracked_env.sim.state import rut_bilinear, shear_nearest, tile_write_max
 
 V_EXIT = 0.05     # [m/s] below this hull speed over the ground no soil leaves the track (no shear-memory write)
 
@@ -72,12 +72,13 @@ def _off_map_node(nodes, nidx):
 
 @njit
 def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale, soil_table, gv, tmap, trut,
-              lut=False):
+              bmap, brut, lut=False):
     """Terrain and soil under every node of side ``s`` at the node positions of ``nodes`` (hull x, z rows).
 
     ``R`` (3, 3) body->world, ``pos`` (3,) CG [m]; ``ys`` the side's y [m]; ``b`` track width [m]; the terrain
     slot's ``elev`` (nx, ny) [m], ``soil_index`` (nx, ny), ``soil_scale`` (nx, ny), ``soil_table`` (n_soils,
-    N_SOIL_COLS), grid vector ``gv`` (5,); the vehicle's multi-pass tiles ``tmap``, ``trut``.  Writes the soil
+    N_SOIL_COLS), grid vector ``gv`` (5,); the vehicle's multi-pass tiles ``tmap``, ``trut`` over the slot's
+    shared old-rut tiles ``bmap``, ``brut`` (``state.rut_bilinear``: the larger of the two).  Writes the soil
     rows of ``nodes`` (soil, delta, rut, Bekker and shear constants, Wong's reload stiffness k_u of the rut
     (``soil.reload_stiffness``; a node above its rut, without pressure now, takes the line's k_0 + A_u rut:
     one power less, 2 % softer should the span solve push it into the rut) with its k_0 and A_u, the
@@ -104,7 +105,7 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
             keq_ *= soil_scale[ni, nj]     # per-node scatter of the Bekker moduli
         d = h - wz
         # above the original surface a node cannot touch the soil (ruts only lower it): no rut lookup
-        rr = 0.0 if (rig_ or d <= 0.0) else tile_bilinear(tmap, trut, gi, gj, tx, ty)
+        rr = 0.0 if (rig_ or d <= 0.0) else rut_bilinear(tmap, trut, bmap, brut, gi, gj, tx, ty)
         nodes[NR.soil, nidx] = sk
         nodes[NR.delta, nidx] = d
         nodes[NR.rut, nidx] = rr
@@ -290,7 +291,7 @@ def _distribute_normal(wk, R, base, nidx, Sx, Sz, ys, fnx, fny, fnz):
 
 @njit
 def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv, tmap, trut, tpmax,
-                tcount, out, tight, lut=False):
+                tcount, bmap, bshear, out, tight, lut=False):
     """Forces of the soil on side ``s`` at every node, and the multi-pass update.
 
     Walks the nodes in the belt's direction of travel (the shear displacement ``st[j]`` accumulates from the
@@ -298,8 +299,8 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
     [Pa]: where the soil yields, the plastic sinkage (total less the elastic p / k_u of Wong's line through
     the new largest sinkage, ``soil.plastic_sinkage``) goes into the multi-pass tiles across the track width;
     Janosi-Hanamoto shear from the transported j, plus the shear displacement the passes before left in the
-    soil under the node (``soil.repeated_shear``, the second tile pool ``tpmax`` read at the nearest grid
-    node), acts on the hull
+    soil under the node (``soil.repeated_shear``, the second tile pool ``tpmax`` over the slot's shared
+    ``bshear`` (map ``bmap``) read at the nearest grid node, ``state.shear_nearest``), acts on the hull
     at the node and along the belt (``belt_force``); the normal force goes to the wheels and the hull
     (``_distribute_normal``).  ``R`` (3, 3), ``pos``, ``vel`` (world) and ``om`` (body) of the hull; ``ys``
     side y, ``b`` width [m]; (hx, hy) heading and (eyhx, eyhy) lateral unit vectors (world, horizontal);
@@ -399,7 +400,7 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
             je = jm
             if nodes[NR.j_rep, nidx] > 0.0:
                 wx, wy, _ = to_world(R, pos, rx, ys, rz)
-                je = repeated_shear(jm, tile_nearest(tmap, tpmax, gv, wx, wy), nodes[NR.j_rep, nidx])
+                je = repeated_shear(jm, shear_nearest(tmap, tpmax, bmap, bshear, gv, wx, wy), nodes[NR.j_rep, nidx])
                 if nidx == n_exit:
                     if not write_rut(tmap, trut, tpmax, tcount, gv, wx + d_exit * hx, wy + d_exit * hy, eyhx,
                                      eyhy, 0.5 * b, 0.0, je):

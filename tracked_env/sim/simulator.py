@@ -53,6 +53,11 @@ class TerrainBank:
     and its grid vector (origin, cell, true size: the kernels never read the padding).  Vehicles of one
     ``Simulator`` drive on any slot (``Simulator.slot``), so a batch can have a terrain draw per vehicle or
     many vehicles on one shared terrain, each with its own multi-pass state.
+
+    The ruts each terrain comes with (``Terrain.base_state``) are held here once, read-only, for every
+    vehicle on the slot: ``btmap`` (n_slots, ntx, nty) int32, the tile of each slot's old ruts in the pools
+    ``btrut`` / ``btshear`` (n_tiles, 32, 32) float32 (one pool for all slots; rebuilt by ``load``).  A
+    vehicle's own tiles hold only what it writes; the kernels read max(shared, own) (``sim.state``).
     """
 
     def __init__(self, n_slots: int, shape: tuple[int, int], n_soils: int = 8):
@@ -69,6 +74,28 @@ class TerrainBank:
         self.gv[:, 2] = 1.0
         self.gv[:, 3:5] = 2.0
         self.terrains: list = [None] * n_slots
+        self._rebuild_shared()
+
+    def _rebuild_shared(self) -> None:
+        """The slots' old-rut tiles into one read-only pool (every slot's ``base_state``, in slot order)."""
+        ntx, nty = tile_grid_shape(*self.shape)
+        states = [t.base_state if t is not None else None for t in self.terrains]
+        n = sum(st.tiles_used for st in states if st is not None)
+        self.btmap = np.full((self.n_slots, ntx, nty), -1, dtype=np.int32)
+        self.btrut = np.zeros((max(n, 1), TILE, TILE), np.float32)
+        self.btshear = np.zeros((max(n, 1), TILE, TILE), np.float32)
+        off = 0
+        for k, st in enumerate(states):
+            if st is None:
+                continue
+            m = st.tiles_used
+            a, b = st.tile_map.shape
+            self.btmap[k, :a, :b] = np.where(st.tile_map >= 0, st.tile_map + off, -1)
+            self.btrut[off:off + m] = st.rut[:m]
+            self.btshear[off:off + m] = st.shear[:m]
+            off += m
+        for arr in (self.btmap, self.btrut, self.btshear):
+            arr.flags.writeable = False
 
     @classmethod
     def of(cls, terrain) -> "TerrainBank":
@@ -86,7 +113,14 @@ class TerrainBank:
 
     @property
     def nbytes(self) -> int:
-        return int(self.elev.nbytes + self.soil_index.nbytes + self.soil_scale.nbytes + self.soil_table.nbytes)
+        """The base grids and the shared old-rut tiles [bytes]."""
+        return int(self.elev.nbytes + self.soil_index.nbytes + self.soil_scale.nbytes + self.soil_table.nbytes
+                   + self.shared_nbytes)
+
+    @property
+    def shared_nbytes(self) -> int:
+        """The shared old-rut tiles (``btmap``, ``btrut``, ``btshear``) [bytes]."""
+        return int(self.btmap.nbytes + self.btrut.nbytes + self.btshear.nbytes)
 
     def fits(self, terrain) -> bool:
         nx, ny = terrain.shape
@@ -115,6 +149,7 @@ class TerrainBank:
         self.soil_table[k, :terrain.soil_table.shape[0]] = terrain.soil_table
         self.gv[k] = terrain.grid_vector()
         self.terrains[k] = terrain
+        self._rebuild_shared()
 
 
 class Simulator:
@@ -171,9 +206,9 @@ class Simulator:
             self._alloc_pools(64)
         else:
             self.bank, self._bound = TerrainBank.of(terrain), terrain
-            self._alloc_pools(max(64, terrain.state.capacity))
+            self._alloc_pools(64)
             for e in range(self.n_envs):
-                self.state_of(e).assign(terrain.state)
+                self._assign_state(e, terrain.state)
             self._bind_terrain_state()
 
     @property
@@ -193,12 +228,34 @@ class Simulator:
 
     def state_of(self, env: int = 0):
         """Vehicle ``env``'s multi-pass state on its terrain, a view into the kernel's arrays (valid until
-        the pools grow)."""
+        the pools grow); its ``base`` is the terrain's own old ruts (shared, read-only)."""
         t = self.bank.terrains[self.slot[env]]
         shape = t.shape if t is not None else self.bank.shape
         ntx, nty = tile_grid_shape(*shape)
         return MultiPassState(self.tmap[env, :ntx, :nty], self.trut[env], self.tpmax[env],
-                              self.tcount[env:env + 1], shape)
+                              self.tcount[env:env + 1], shape, t.base_state if t is not None else None)
+
+    def merged_pools(self):
+        """(tmap, tcount, trut, tshear) of every vehicle as one pool per vehicle holding its terrain's old ruts
+        and its own tiles together (``MultiPassState.merged_tiles``: the layout before the old ruts were
+        shared, so ``tests/test_bitwise.py`` hashes the same bytes); ``trut``, ``tshear`` (n, max count, 32,
+        32).  Costs a copy of every vehicle's tiles: for tests and inspection."""
+        parts = []
+        for e in range(self.n_envs):
+            st = self.state_of(e)
+            tm, rut, shear, n = st.merged_tiles()
+            full = np.full(self.tmap.shape[1:], -1, dtype=np.int32)
+            full[:tm.shape[0], :tm.shape[1]] = tm
+            parts.append((full, rut, shear, n))
+        m = max([p[3] for p in parts] + [0])
+        tmap = np.stack([p[0] for p in parts])
+        tcount = np.array([p[3] for p in parts], dtype=np.int64)
+        trut = np.zeros((self.n_envs, m, TILE, TILE), np.float32)
+        tshear = np.zeros((self.n_envs, m, TILE, TILE), np.float32)
+        for e, (_, rut, shear, n) in enumerate(parts):
+            trut[e, :n] = rut
+            tshear[e, :n] = shear
+        return tmap, tcount, trut, tshear
 
     def _bind_terrain_state(self) -> None:
         if self._bound is not None:
@@ -237,14 +294,18 @@ class Simulator:
         t = self.bank.terrains[k]
         if t is None:
             raise ValueError(f"Simulator.assign: slot {k} holds no terrain")
-        src = t.base_state if state is None else state
-        while src.tiles_used >= self._grow_at:          # room to drive on before the next growth check
-            self._grow_state()
         self.slot[env] = k
-        self.tmap[env] = -1
-        self.state_of(env).assign(src)
+        self._assign_state(env, t.base_state if state is None else state)
         if env == 0:
             self._bind_terrain_state()
+
+    def _assign_state(self, env: int, src) -> None:
+        """Vehicle ``env``'s own tiles := what ``src`` holds beyond its slot's shared old ruts."""
+        self.tmap[env] = -1
+        part = self.state_of(env).own_part(src)
+        while part[3] >= self._grow_at:                 # room to drive on before the next growth check
+            self._grow_state()
+        self.state_of(env).set_own(*part)
 
     def reset_state(self, env: int = 0) -> None:
         """Vehicle ``env``'s soil memory back to its terrain's base state."""
@@ -252,8 +313,9 @@ class Simulator:
 
     @property
     def state_nbytes(self) -> int:
-        """Memory of the multi-pass state of all vehicles: tile maps plus the pool slots in use [bytes]."""
-        return int(self.tmap.nbytes + 2 * int(self.tcount.sum()) * TILE * TILE * 4)
+        """Memory of the multi-pass state of all vehicles: tile maps plus the pool slots in use, and the
+        terrain bank's shared old-rut tiles once [bytes]."""
+        return int(self.tmap.nbytes + 2 * int(self.tcount.sum()) * TILE * TILE * 4 + self.bank.shared_nbytes)
 
     def set_vehicle(self, env: int, vehicle: VehicleParams) -> None:
         """Give vehicle ``env`` new parameters (domain randomisation: mass, stiffness, actuator limit, ...),
@@ -331,7 +393,8 @@ class Simulator:
             b = self.bank
             summary = fn(self.params[sel], self.state[sel], self._cmd[sel], self.dt, k, b.elev, b.soil_index,
                          b.soil_scale, b.soil_table, b.gv, self.slot[sel], self.tmap[sel], self.trut[sel],
-                         self.tpmax[sel], self.tcount[sel], self.out[sel], self.span_tol, self.span_iter,
+                         self.tpmax[sel], self.tcount[sel], b.btmap, b.btrut, b.btshear, self.out[sel],
+                         self.span_tol, self.span_iter,
                          self._work[sel],
                          self._backup[sel], self.opts)
             if (summary >> 3) >= self._grow_at:

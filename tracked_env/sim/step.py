@@ -33,12 +33,13 @@ V_UNLOAD = 0.05     # [m/s] hull speed above which the downstream half of a node
 
 @njit
 def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
-                     tcount, out, span_tol, span_iter, wk, backup, opts):
+                     tcount, bmap, brut, bshear, out, span_tol, span_iter, wk, backup, opts):
     """Advance one vehicle by ``n_sub`` steps of dt [s].
 
     ``prm`` (N_PARAMS,), ``st`` (N_STATE,), ``cmd`` (N_CMD,), ``out`` (N_OUT,) of one vehicle; its terrain
     slot (``elev``, ``soil_index``, ``soil_scale``, ``soil_table``, ``gv``) and multi-pass tiles (``tmap``,
-    ``trut``, ``tpmax``, ``tcount`` (1,)); ``span_tol`` [N] and ``span_iter`` the tolerance and iteration cap
+    ``trut``, ``tpmax``, ``tcount`` (1,)) over the slot's shared old-rut tiles (``bmap`` (ntx, nty), ``brut``,
+    ``bshear``: read-only, ``sim.state``); ``span_tol`` [N] and ``span_iter`` the tolerance and iteration cap
     of the span equilibria (a miss sets STATUS_UNCONVERGED); ``wk`` work buffer (N_WORK,),
     ``backup`` (N_STATE,); ``opts`` (N_OPTS,) the simulator options (``layout.OPT_*``).  Status bits in
     ``out[status]`` are sticky; a diverged vehicle keeps its last finite state and is not advanced.  Outputs
@@ -86,12 +87,12 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
             ys = half_gauge if s == 0 else -half_gauge
             T, Tn, Sx, Sz, vx0, vz0 = track_nodes(prm, st, s, wk, nodes, out, 1.0 / dt)
             status |= node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale, soil_table,
-                                gv, tmap, trut, lut)
+                                gv, tmap, trut, bmap, brut, lut)
             bearing_fractions(nodes, vfw, beta, prm[PA.shoe_half])
             if track_spans(st, s, Tn, b, nodes, dt, span_tol, span_iter, wk, out, R, ys, lut) > 0:
                 status |= STATUS_UNCONVERGED
             status |= node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv,
-                                  tmap, trut, tpmax, tcount, out, prm[PA.tight], lut)
+                                  tmap, trut, tpmax, tcount, bmap, bshear, out, prm[PA.tight], lut)
             track_tension_forces(prm, st, s, T, R, nodes, wk, out, Sx, Sz, vx0, vz0, ys)
             contact_summary(s, wk, out)
         # wheel loads: vertical ground load carried by each wheel (its own sinkage force and the tension terms
@@ -139,7 +140,7 @@ def _pool_summary(tcount, out):
 
 @njit_parallel
 def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, slot, tmap, trut,
-               tpmax, tcount, out, span_tol, span_iter, work, backup, opts):
+               tpmax, tcount, btmap, btrut, btshear, out, span_tol, span_iter, work, backup, opts):
     """Advance every vehicle by ``n_sub`` substeps of ``dt``; parallel over vehicles.
 
     ``params`` (n, N_PARAMS), ``state`` (n, N_STATE), ``cmd`` (n, N_CMD), ``out`` (n, N_OUT) float64;
@@ -148,27 +149,28 @@ def step_batch(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
     (k, n_soils, N_SOIL_COLS), grid vectors ``gv`` (k, 5) (each slot's own origin and size: the arrays may
     be padded); ``slot`` (n,) int64: the terrain slot each vehicle drives on; per-vehicle tiled multi-pass
     state (``sim.state``): ``tmap`` (n, ntx, nty) int32, ``trut`` and ``tpmax`` (n, capacity, 32, 32)
-    float32, ``tcount`` (n,) int64.  ``work`` (n, N_WORK) and ``backup`` (n, N_STATE): scratch per vehicle; ``opts``
-    (N_OPTS,) the simulator options.
+    float32, ``tcount`` (n,) int64; the slots' shared old-rut tiles (``sim.TerrainBank``): ``btmap`` (k, ntx,
+    nty) int32 into ``btrut`` / ``btshear`` (n_tiles, 32, 32) float32, read-only.  ``work`` (n, N_WORK) and
+    ``backup`` (n, N_STATE): scratch per vehicle; ``opts`` (N_OPTS,) the simulator options.
     Status bits in ``out[:, status]`` are sticky until the caller clears them.
     """
     n = state.shape[0]
     for e in numba.prange(n):
         k = slot[e]
         vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev[k], soil_index[k], soil_scale[k],
-                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], span_tol, span_iter,
-                         work[e], backup[e], opts)
+                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], btmap[k], btrut, btshear,
+                         out[e], span_tol, span_iter, work[e], backup[e], opts)
     return _pool_summary(tcount, out)
 
 
 @njit
 def step_serial(params, state, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, slot, tmap, trut,
-                tpmax, tcount, out, span_tol, span_iter, work, backup, opts):
+                tpmax, tcount, btmap, btrut, btshear, out, span_tol, span_iter, work, backup, opts):
     """The same as ``step_batch`` on one thread (a batch of one pays no thread-pool overhead)."""
     n = state.shape[0]
     for e in range(n):
         k = slot[e]
         vehicle_substeps(params[e], state[e], cmd[e], dt, n_sub, elev[k], soil_index[k], soil_scale[k],
-                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], out[e], span_tol, span_iter,
-                         work[e], backup[e], opts)
+                         soil_table[k], gv[k], tmap[e], trut[e], tpmax[e], tcount[e:e + 1], btmap[k], btrut, btshear,
+                         out[e], span_tol, span_iter, work[e], backup[e], opts)
     return _pool_summary(tcount, out)
