@@ -1,13 +1,16 @@
 """Where a substep's time goes: the phases of ``step.vehicle_substeps``, timed with the CPU's cycle counter.
 
-    python benchmarks/phases.py [--soil sandy_loam] [--seconds 4] [--soil-functions exact lut]
+    python benchmarks/phases.py [--soil sandy_loam] [--seconds 4] [--soil-functions exact lut] [--span-reuse both]
 
 ``substeps_timed`` is a replica of ``vehicle_substeps``'s loop body (one vehicle, the same phase kernels in
 the same order) with a cycle-counter read between the phases; it advances a real ``Simulator``'s arrays and
 is checked against the kernel (the replica's state after the window must equal, bitwise, a second simulator
 stepped by ``Simulator.step`` from the same start), so it measures the code that runs.  Each phase's median
 over the substeps (robust to preemptions on a shared machine) gives its share; the table scales the shares
-to the kernel's own measured us/substep.  Used by benchmarks/rtf.py.
+to the kernel's own measured us/substep.  Used by benchmarks/rtf.py.  ``--span-reuse both``: the split with
+the span Newton's first evaluation taken from the contact phase (``track_spans(reuse=True)``, the kernel's
+way since issue 14) and evaluated afresh (``reuse=False``, before), each replica checked bitwise against the
+kernel, and the catenary phase's median cycles of both.
 """
 from __future__ import annotations
 
@@ -50,7 +53,7 @@ def _cycles(typingctx):
 
 @njit(error_model="numpy", _nrt=False)
 def substeps_timed(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_table, gv, tmap, trut, tpmax,
-                   tcount, bmap, brut, bshear, out, span_tol, span_iter, wk, backup, opts, cyc, row0):
+                   tcount, bmap, brut, bshear, out, span_tol, span_iter, wk, backup, opts, cyc, row0, reuse):
     """``vehicle_substeps`` (no divergence handling) with the cycles of each phase of substep ``i`` in
     ``cyc[row0 + i]``."""
     status = int(out[OT.status])
@@ -99,7 +102,7 @@ def substeps_timed(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil_t
             t2 = _cycles()
             bearing_fractions(nodes, vfw, beta, prm[PA.shoe_half])
             t3 = _cycles()
-            track_spans(st, s, Tn, b, nodes, dt, span_tol, span_iter, wk, out, R, ys, lut)
+            track_spans(st, s, Tn, b, nodes, dt, span_tol, span_iter, wk, out, R, ys, lut, reuse)
             t4 = _cycles()
             status |= node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv,
                                   tmap, trut, tpmax, tcount, bmap, bshear, out, prm[PA.tight], lut)
@@ -156,15 +159,16 @@ def _sim(soil: str, speed: float, seconds: float, soil_functions: str):
     return sim
 
 
-def _call(sim, k: int, cyc: np.ndarray, row0: int) -> None:
+def _call(sim, k: int, cyc: np.ndarray, row0: int, reuse: bool = True) -> None:
     b, e = sim.bank, 0
     substeps_timed(sim.params[e], sim.state[e], sim._cmd[e], sim.dt, k, b.elev[0], b.soil_index[0], b.soil_scale[0],
                    b.soil_table[0], b.gv[0], sim.tmap[e], sim.trut[e], sim.tpmax[e], sim.tcount[e:e + 1],
-                   b.btmap[0], b.btrut, b.btshear, sim.out[e], sim.span_tol, sim.span_iter, sim._work[e], sim._backup[e], sim.opts, cyc, row0)
+                   b.btmap[0], b.btrut, b.btshear, sim.out[e], sim.span_tol, sim.span_iter, sim._work[e],
+                   sim._backup[e], sim.opts, cyc, row0, reuse)
 
 
 def phase_split(soil: str = "sandy_loam", seconds: float = 4.0, speed: float = 5.0,
-                soil_functions: str = "exact") -> dict:
+                soil_functions: str = "exact", reuse: bool = True) -> dict:
     """Shares of the substep's phases (one vehicle, one thread, the default dt, 5 substeps per call as an env)
     and whether the replica reproduced the kernel bitwise."""
     import numba
@@ -173,7 +177,7 @@ def phase_split(soil: str = "sandy_loam", seconds: float = 4.0, speed: float = 5
     k = 5
     n = int(seconds / timed.dt) // k
     cyc = np.zeros((n * k, len(PHASES)), np.int64)
-    _call(timed, k, cyc, 0)              # compile
+    _call(timed, k, cyc, 0, reuse)       # compile
     ref.step(n_substeps=k)
     cyc[:] = 0
     t0 = time.perf_counter()
@@ -181,13 +185,14 @@ def phase_split(soil: str = "sandy_loam", seconds: float = 4.0, speed: float = 5
         ref.step(n_substeps=k)
     us = (time.perf_counter() - t0) / (n * k) * 1e6
     for i in range(n):
-        _call(timed, k, cyc, i * k)
+        _call(timed, k, cyc, i * k, reuse)
     same = bool(np.array_equal(timed.state, ref.state) and np.array_equal(timed.trut, ref.trut))
     # the median substep of each phase: a preemption by another process (a shared machine) lands in one
     # phase of one substep and would inflate a sum, not the median
     med = np.median(cyc, axis=0)
     share = med / med.sum()
-    return {"soil": soil, "soil_functions": soil_functions, "us_per_substep": us, "replica_bitwise": same,
+    return {"soil": soil, "soil_functions": soil_functions, "span_reuse": reuse, "us_per_substep": us,
+            "replica_bitwise": same, "median_cycles": {p: float(c) for p, c in zip(PHASES, med)},
             "phases": {p: float(s) for p, s in zip(PHASES, share)}}
 
 
@@ -203,10 +208,22 @@ def main() -> None:
     ap.add_argument("--soil", default="sandy_loam")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--soil-functions", nargs="+", default=["exact", "lut"])
+    ap.add_argument("--span-reuse", choices=("on", "off", "both"), default="on")
     a = ap.parse_args()
-    rows = [phase_split(a.soil, a.seconds, soil_functions=f) for f in a.soil_functions]
+    modes = {"on": [True], "off": [False], "both": [False, True]}[a.span_reuse]
+    rows = [phase_split(a.soil, a.seconds, soil_functions=f, reuse=m) for f in a.soil_functions for m in modes]
     for r in rows:
         print_split(r)
+    if a.span_reuse == "both":
+        span = PHASES[4]
+        print("the span Newton's first evaluation evaluated afresh (before) / from the contact phase (after), "
+              "median cycles of the catenary phase per substep and of the whole substep (sum of phase medians):")
+        for f in a.soil_functions:
+            off, on = (next(r for r in rows if r["soil_functions"] == f and r["span_reuse"] == m) for m in (False, True))
+            t0, t1 = sum(off["median_cycles"].values()), sum(on["median_cycles"].values())
+            print(f"  {f:6s} track_spans {off['median_cycles'][span]:8.0f} -> {on['median_cycles'][span]:8.0f} cycles "
+                  f"({on['median_cycles'][span] / off['median_cycles'][span] - 1:+.1%}); substep {t0:8.0f} -> "
+                  f"{t1:8.0f} ({t1 / t0 - 1:+.1%})")
     print(json.dumps({"benchmark": "phases", "rows": rows}))
 
 

@@ -58,7 +58,7 @@ def _half_pressure(d, de, rut, n_exp, keq, ku, rigid, lut=False):
 
 
 @njit
-def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg, lut):
+def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg, lut, reuse=False):
     """Residual ``r`` and Jacobian diagonal ``dg`` of one span at the offsets ``u`` (pressure rows of
     ``nodes`` written for these offsets).  A node's lumped force is b ds w_span p, w_span ds its bearing length
     w_front hf + w_rear hr; p the pressure at the node's sinkage, except that for a half that starts at a
@@ -66,7 +66,9 @@ def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg, lut):
     node and the half's mean pressure over that line is taken, weighted with the other half by their
     bearing lengths (an assumption: the tension term keeps the straight vertex-to-node segment); damping
     (``soil.damped_pressure``) on that elastic-plastic pressure.  ``lut``: Bekker's power from the lookup
-    table (``sim.lut``)."""
+    table (``sim.lut``).  ``reuse``: a node still at its start offset (u = u0) takes the elastic-plastic
+    pressure ``ps`` and ``yld`` the contact phase left in ``nodes`` at that very sinkage (``node_soil``: the
+    same ``soil_pressure`` of the same arguments, so the same bits) instead of evaluating the power again."""
     n = N_INTERIOR
     for i in range(n):
         c = o + i
@@ -76,7 +78,20 @@ def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg, lut):
         keq = nodes[NR.k_eq, c]
         ku = nodes[NR.k_u, c]
         rigid = nodes[NR.rigid, c] > 0.5
-        ps, dps, yl = soil_pressure(d, rut, n_exp, keq, ku, rigid, lut)
+        if reuse and u[i] == u0[i]:
+            # soil_pressure's value at this sinkage, from the contact phase; its slope from its branch
+            ps = nodes[NR.ps, c]
+            yl = nodes[NR.yld, c] > 0.5
+            if rigid:
+                dps = keq if d > 0.0 else 0.0
+            elif d <= rut:
+                dps = 0.0
+            elif yl:
+                dps = n_exp * ps / d
+            else:
+                dps = ku
+        else:
+            ps, dps, yl = soil_pressure(d, rut, n_exp, keq, ku, rigid, lut)
         lf = nodes[NR.w_front, c] * nodes[NR.hf, c]
         lr = nodes[NR.w_rear, c] * nodes[NR.hr, c]
         pf = ps
@@ -111,7 +126,7 @@ def _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg, lut):
 
 
 @njit
-def span_newton(u, tension, ds, b, nodes, o, dt, tol, max_iter, scratch, lut=False):
+def span_newton(u, tension, ds, b, nodes, o, dt, tol, max_iter, scratch, lut=False, reuse=False):
     """Equilibrium of one span's N_INTERIOR interior offsets, solved to tolerance, in place.
 
     ``u`` (N_INTERIOR,) offsets [m] (warm start in, solution out); ``tension`` [N]; ``ds`` segment length [m];
@@ -131,7 +146,9 @@ def span_newton(u, tension, ds, b, nodes, o, dt, tol, max_iter, scratch, lut=Fal
     system (semismooth: out of contact dp/d delta = 0), cut at the first bound it reaches; then a line search
     on the energy along the step (its slope is -du . r, so no energy integral is needed).  Stops when the
     projected residual (|r_i|, or -r_i on a bound) is <= ``tol`` [N] or after ``max_iter`` iterations.
-    ``scratch`` (>= 8 N_INTERIOR,); ``lut``: Bekker's power from the lookup table (``sim.lut``).  Returns
+    ``scratch`` (>= 8 N_INTERIOR,); ``lut``: Bekker's power from the lookup table (``sim.lut``); ``reuse``:
+    the first evaluation takes the pressures ``ps``, ``yld`` of ``nodes`` where the offsets did not move
+    (``nodes`` as ``node_soil`` left them: ``track_spans``; ``_span_eval``).  Returns
     (projected residual max [N], iterations); the residuals of the
     returned offsets stay in ``scratch[N_INTERIOR:2 N_INTERIOR]``.
     """
@@ -150,7 +167,7 @@ def span_newton(u, tension, ds, b, nodes, o, dt, tol, max_iter, scratch, lut=Fal
             u[i] = um
     kt = tension / ds
     inv_dt = 1.0 / dt if dt > 0.0 else 0.0
-    _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg, lut)
+    _span_eval(u, u0, kt, ds, b, nodes, o, inv_dt, r, dg, lut, reuse)
     res = _projected_residual(u, r, nodes, o, act)
     it = 0
     while res > tol and it < max_iter:
@@ -415,7 +432,7 @@ def track_nodes(prm, st, s, wk, nodes, out, inv_dt):
 
 
 @njit
-def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys, lut=False):
+def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys, lut=False, reuse=True):
     """Span equilibrium of side ``s``: each span's interior offsets solved to ``tol`` [N] within
     ``max_iter`` iterations (``span_newton``), warm-started from ``st[u]`` and written back there; the node
     positions (``x``, ``z``) and sinkages (``delta``) of ``nodes`` follow the offset change.  ``Tn`` tension
@@ -423,8 +440,9 @@ def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys, lut=Fals
     (the residual pressing it against the wheel, along the span normal) from the hull to that wheel (``Fw``,
     world; ``R`` body->world, ``ys`` the side's y [m]).  The largest residual goes to ``out[span_residual]``
     (max over the call), the iterations to ``out[span_iters]``, misses to ``out[span_unconverged]``.
-    ``lut``: Bekker's power from the lookup table (``sim.lut``).  Returns the number of spans that missed
-    the tolerance."""
+    ``lut``: Bekker's power from the lookup table (``sim.lut``); ``reuse``: the first evaluation of each
+    span takes ``node_soil``'s pressures at the warm start (``span_newton``; the same result as False, with
+    fewer powers).  Returns the number of spans that missed the tolerance."""
     u4 = wk[W.u4:W.u4 + WN.u4]
     scr = wk[W.scr:W.scr + WN.scr]
     missed = 0
@@ -450,8 +468,9 @@ def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys, lut=Fals
                                    + nodes[NR.w_rear, c] * nodes[NR.hr, c]) / ds
         # the span's mean tension: the loop's mean plus the ground shear's gradient of the last substep
         Tk = Tn + st[ST.span_dT + s * N_SPANS + k]
+        # the first evaluation reuses node_soil's pressures at the warm start (the same bits)
         res, its = span_newton(u4, Tk if Tk > 100.0 else 100.0, wk[W.ds_span + k], b, nodes, o, dt, tol, max_iter,
-                               scr, lut)
+                               scr, lut, reuse)
         out[OT.span_iters] += its
         if res > out[OT.span_residual]:
             out[OT.span_residual] = res
