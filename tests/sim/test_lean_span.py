@@ -65,3 +65,36 @@ def test_the_first_span_evaluation_from_the_contact_phase_changes_no_bit(soil, s
                 reused += int(np.sum(a["nodes"][NR.ps, o:o + N_INTERIOR] > 0.0))
         sim.step(None, 7)
     assert reused > 20
+
+
+
+def test_a_node_that_moved_from_its_warm_start_is_evaluated_afresh():
+    """``_span_eval(reuse=True)`` takes the contact phase's pressure only where u == u0; a node the Newton moved
+    (clamped to a wheel's patch, or any other offset) gets the soil law at its new sinkage."""
+    sim = _run_sim("dry_sand", 3.0, 0.0, 0.0, 300)
+    moved = 0
+    for s in range(2):
+        a = _span_inputs(sim, s)
+        # the rows track_spans prepares before each span's solve (patch-edge sinkages, bearing fractions)
+        after = a["nodes"].copy()
+        track.track_spans(a["st"].copy(), s, a["Tn"], a["b"], after, a["dt"], a["tol"], a["max_iter"],
+                          a["wk"].copy(), a["out"].copy(), a["R"], a["ys"], a["lut"], False)
+        for k in range(N_SPANS):
+            o = N_SEG * (k + 1) + 1
+            u_at = ST.u + (s * N_SPANS + k) * N_INTERIOR
+            u0 = a["st"][u_at:u_at + N_INTERIOR].copy()
+            u = u0.copy()
+            u[1::2] -= 1e-3                                     # every other node 1 mm deeper
+            res = {}
+            for reuse in (False, True):
+                nodes = a["nodes"].copy()
+                for row in (NR.w_span, NR.d_edge_f, NR.d_edge_r):
+                    nodes[row] = after[row]
+                r, dg = np.zeros(N_INTERIOR), np.zeros(N_INTERIOR)
+                track._span_eval(u, u0, 2e4, a["wk"][W.ds_span + k], a["b"], nodes, o, 1.0 / a["dt"], r, dg, a["lut"],
+                                 reuse)
+                res[reuse] = (r, dg, nodes)
+            for x, y in zip(res[False], res[True]):
+                assert np.array_equal(x, y)
+            moved += int(np.sum(a["nodes"][NR.ps, o + 1:o + N_INTERIOR:2] > 0.0))
+    assert moved >= 4                                          # moved nodes that carried pressure

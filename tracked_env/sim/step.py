@@ -89,7 +89,8 @@ def vehicle_substeps(prm, st, cmd, dt, n_sub, elev, soil_index, soil_scale, soil
             status |= node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale, soil_table,
                                 gv, tmap, trut, bmap, brut, lut)
             bearing_fractions(nodes, vfw, beta, prm[PA.shoe_half])
-            if track_spans(st, s, Tn, b, nodes, dt, span_tol, span_iter, wk, out, R, ys, lut) > 0:
+            # reuse: the span Newton's first evaluation takes node_soil's pressures (the same bits, fewer powers)
+            if track_spans(st, s, Tn, b, nodes, dt, span_tol, span_iter, wk, out, R, ys, lut, True) > 0:
                 status |= STATUS_UNCONVERGED
             status |= node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, nodes, wk, gv,
                                   tmap, trut, tpmax, tcount, bmap, bshear, out, prm[PA.tight], lut)

@@ -432,7 +432,7 @@ def track_nodes(prm, st, s, wk, nodes, out, inv_dt):
 
 
 @njit
-def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys, lut=False, reuse=True):
+def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys, lut=False, reuse=False):
     """Span equilibrium of side ``s``: each span's interior offsets solved to ``tol`` [N] within
     ``max_iter`` iterations (``span_newton``), warm-started from ``st[u]`` and written back there; the node
     positions (``x``, ``z``) and sinkages (``delta``) of ``nodes`` follow the offset change.  ``Tn`` tension
@@ -442,7 +442,8 @@ def track_spans(st, s, Tn, b, nodes, dt, tol, max_iter, wk, out, R, ys, lut=Fals
     (max over the call), the iterations to ``out[span_iters]``, misses to ``out[span_unconverged]``.
     ``lut``: Bekker's power from the lookup table (``sim.lut``); ``reuse``: the first evaluation of each
     span takes ``node_soil``'s pressures at the warm start (``span_newton``; the same result as False, with
-    fewer powers).  Returns the number of spans that missed the tolerance."""
+    fewer powers; only for a block as ``node_soil`` left it: the substep passes True).  Returns the number of
+    spans that missed the tolerance."""
     u4 = wk[W.u4:W.u4 + WN.u4]
     scr = wk[W.scr:W.scr + WN.scr]
     missed = 0
