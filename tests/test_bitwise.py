@@ -7,7 +7,7 @@ the simulator's full state, outputs and multi-pass pools.
 
 The digests were recorded before the restructure of issue 11 (commit e577b7a) and kept bitwise through it;
 issue 12 (the converged track and contact, dt = 2 ms) and issue 13 (the ride calibration, Wong's soil
-memory, the 2.12 m contact, the stiffer first bar) and issue 14 (the carried rut, the soil memory on a grid four
+memory, the 2.12 m contact, the stiffer first bar) and issue 14 (the carried rut, the multi-pass write along each node's path, the soil memory on a grid four
 times finer than the elevation's; the state vector gained ``rut_carry``) changed the physics on purpose and
 re-recorded them, on this machine kind (x86_64, numpy 2.4, numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
 purpose re-records them (``python tests/test_bitwise.py`` prints the current values) and says so.
@@ -15,6 +15,9 @@ purpose re-records them (``python tests/test_bitwise.py`` prints the current val
 Issue 14 made the lookup tables the default soil functions (``soil_functions="lut"``, tracked_env/sim/lut.py):
 the digests below are those of the exact (libm) path, which every case here selects explicitly, so they stay
 the recorded ones; ``python tests/test_bitwise.py --lut`` prints the digests of the default (table) path.
+Issue 14 (item 7) shares a terrain's old ruts read-only between the vehicles on it instead of copying them
+into every vehicle's pool; the pools are hashed as ``Simulator.merged_pools`` lays them out (one pool per
+vehicle holding both, the former layout), so the recorded digests stand unchanged.
 """
 from __future__ import annotations
 
@@ -30,14 +33,14 @@ PRESETS = ("rigid_rough", "sandy_loam", "driving_area", "snow")
 
 EXPECTED = {
     "single/rigid_rough": "558cb7e94fb2945d2801da7c454fed9744262d641b798fd2c0543295eb57116d",
-    "single/sandy_loam": "e4b9880a7f27580556e70fabdc1866a93ad110381462f10737aa2fe0c9ae00cd",
-    "single/driving_area": "517af9a405b88d123fdd4b97f579ab05a6fc21ee3193d16dcf02d7dd4ba337a9",
-    "single/snow": "b7f9ee85e477822dcae34dfd1777a1753201cf39c47ea9672d768bdd3d46e61e",
+    "single/sandy_loam": "36c2605cfb4f78abcd03225585aa02c8f42d13819801eca6f4d39ea0f2f89cf5",
+    "single/driving_area": "ae0b92b7607992e8ee84d2c12dffa876168b02c30cd4a56a0e4ed34b61cdfead",
+    "single/snow": "94487d761a4a06736361e9c78fea05b06c05db4038c0360ee09161bb78526932",
     "vector/rigid_rough": "5550ceeb4197ba6faea7022d2508756b138d6cd634143256971c86214713b365",
-    "vector/sandy_loam": "5eab9952259ddb7de6c9100acf0d9da1ca1ecec975806f7cf2b3f64397c750fd",
-    "vector/driving_area": "ae098e14463ea0cc3b381acfbebbfd9f00ac5009ecc098b8b2c947c7e44cd7eb",
-    "vector/snow": "242548e2e519adc9b41e24788f327c2e84ab1414c74168b63eebcf23c1539be5",
-    "simulator/sandy_loam": "3c3493ca6d4a7b23b527ce8da63c54368d3d56d45d385ccf10cc603313b8d3ad",
+    "vector/sandy_loam": "f55388c789381f4d4a3cc4dc977693a397e8d5ce1ec30f57469ddbcb5993fea5",
+    "vector/driving_area": "792171d7096288cffe2dfa0d8089ac1ce8b4c0f5b03d9cdb7f5c6914f471fb0d",
+    "vector/snow": "1099639c35f1c6788638dd2af19fe9078b9e631c88f1b35edde78f0b9a745a63",
+    "simulator/sandy_loam": "382d51c57f4634a1549bb626794a6b8edc420ca0fc6a52fff98c1c3f64af04a5",
     "simulator/rigid_obstacles": "33816f0c05386e84ac19d90cdcc90bc73daf0f2cf08b2f2f34e05689d3b2dabf",
 }
 
@@ -50,8 +53,10 @@ def _feed(h, *arrays) -> None:
 
 
 def _feed_sim(h, sim) -> None:
-    n = int(sim.tcount.max()) if sim.tcount.size else 0
-    _feed(h, sim.state, sim.out, sim.tmap, sim.tcount, sim.trut[:, :n], sim.tpmax[:, :n])
+    # the multi-pass state as one pool per vehicle holding its terrain's old ruts and its own tiles (the
+    # layout before the bank shared the old ruts: the same bytes as then)
+    tmap, tcount, trut, tshear = sim.merged_pools()
+    _feed(h, sim.state, sim.out, tmap, tcount, trut, tshear)
 
 
 def single_digest(preset: str, n_steps: int = 120) -> str:
