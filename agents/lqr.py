@@ -27,11 +27,18 @@ strokes [m] times sqrt(q_travel) (a cost of accelerations alone lets the travel 
 of ``X_hat`` comes from a steady-state Kalman filter on the channels that are zero on average on any terrain
 (rates, seat acceleration, stroke rates, actuator forces: ``MEASURED``; pitch, roll and strokes carry the
 terrain's grade and the load), process noise ``B B' + w I``, measurement noise ``v I`` (in the observation's
-scaled units); the weighting filters run on the estimate.  The command is saturated at the force limit (the
-env's 10 Hz actuator lag, part of the identified model, then acts on it) and the saturated command is what the
-filter predicts with.  The controller has state (X_hat), reset where ``episode_start`` is true.  ``rho``,
-``q_travel``, ``w`` and ``v`` from the tuning study (``agents.study``, tuned on the training stream by
-``python -m agents.tune_classical``).  The linearisation takes ~3 s and is cached per process (``linearise``).
+scaled units).  Its slowest error mode on sandy loam is slow: the model's slowest mode, the hull's pitch at
+0.76 Hz decaying in 4.7 s (|lambda| = 0.9957 per step; the simulator's own pulse response decays in ~3 s since
+issue 14's soil memory), is observable but weakly seen by these channels, and the filter converges on it at 0.990
+per step (2 s), slower than the loop drives the state itself.  A filter forced faster (``kalman_gain``'s ``tau``,
+a prescribed degree of stability) rides worse on the held-out terrains (``tau`` = 1 s: a_v +0.4 % over passive
+against +4.1 %; 0.5 s: -315 %, the roll unstable): the plain filter is the controller's (``tests/agents/test_lqr.py``).
+The weighting filters run on the estimate.
+The command is saturated at the force limit (the env's 10 Hz actuator lag, part of the identified model, then
+acts on it) and the saturated command is what the filter predicts with.  The controller has state (X_hat),
+reset where ``episode_start`` is true.  ``rho``, ``q_travel``, ``w`` and ``v`` from the tuning study
+(``agents.study``, tuned on the training stream by ``python -m agents.tune_classical``).  The linearisation takes
+~5 s (with the kernel compiled) and is cached per process (``linearise``).
 """
 from __future__ import annotations
 
@@ -236,14 +243,20 @@ def lqr_gain(model: dict, rho: float, q_travel: float = 0.0) -> np.ndarray:
     return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + S.T)
 
 
-def kalman_gain(model: dict, w: float, v: float, measured=MEASURED) -> np.ndarray:
-    """(n, n_measured) steady-state Kalman filter gain (update form) on the ``measured`` channels."""
+def kalman_gain(model: dict, w: float, v: float, measured=MEASURED, tau: float | None = None) -> np.ndarray:
+    """(n, n_measured) steady-state Kalman filter gain (update form) on the ``measured`` channels, with the
+    prescribed degree of stability ``alpha = exp(-dt / tau)`` (``tau`` [s]; None: the plain Kalman filter): the
+    Riccati equation of the model with A / alpha (exponential data weighting, a fading-memory filter: Anderson &
+    Moore, Optimal Filtering, 1979, sec. 6.2), so the estimation error ``e+ = (I - L C) A e`` decays at least as
+    fast as ``alpha^k`` whatever the noise levels.  The controller's is the plain filter (a faster one rides worse:
+    the module docstring)."""
     from scipy.linalg import solve_discrete_are
     A, B = model["A"], model["B"]
+    alpha = 1.0 if tau is None else float(np.exp(-model["dt"] / _check("kalman_gain", "tau", tau, 0.0)))
     Cm = model["C"][measured]
     W = B @ B.T + w * np.eye(A.shape[0])
     V = v * np.eye(len(measured))
-    P = solve_discrete_are(A.T, Cm.T, W, V)
+    P = solve_discrete_are(A.T / alpha, Cm.T, W, V)
     return P @ Cm.T @ np.linalg.inv(Cm @ P @ Cm.T + V)
 
 

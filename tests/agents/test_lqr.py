@@ -182,22 +182,68 @@ def test_the_gain_is_the_riccati_optimum_and_stabilises_the_model(smooth):
         lqr_gain(smooth, -1.0)
 
 
-def test_the_filter_recovers_the_state_of_the_model_it_observes():
-    """The controller observing the linear model itself (the measured channels, from a state it does not know):
-    its estimate converges to the model's state."""
+def _observe(ctl, steps: int) -> tuple[list, list]:
+    """The controller observing its own linear model (the measured channels), from a state it does not know, the
+    model driven by the controller's commands: the estimate's error relative to the state, and absolute, per step."""
     from agents.lqr import COLUMNS, MEASURED
     from tracked_env.observation import N_BASE_OBS
-    ctl = LQRController(rho=0.3, q_travel=1e4, w=1e-4, v=0.1)
     A, B, C = ctl.model["A"], ctl.model["B"], ctl.model["C"]
     x = 0.05 * np.random.default_rng(2).standard_normal(A.shape[0])
-    err = []
-    for k in range(300):
+    rel, absolute = [], []
+    for k in range(steps):
         o = np.zeros(N_BASE_OBS)
         o[COLUMNS[MEASURED]] = ctl.model["y0"][MEASURED] + C[MEASURED] @ x
-        a, _ = ctl.predict(o.astype(np.float32), episode_start=np.array([k == 0]))
-        err.append(np.linalg.norm(ctl.x[0, :A.shape[0]] - x) / max(np.linalg.norm(x), 1e-12))
+        ctl.predict(o.astype(np.float32), episode_start=np.array([k == 0]))
+        absolute.append(np.linalg.norm(ctl.x[0, :A.shape[0]] - x))
+        rel.append(absolute[-1] / max(np.linalg.norm(x), 1e-12))
         x = A @ x + B @ ctl.u[0]
+    return rel, absolute
+
+
+def test_the_filter_recovers_the_state_of_the_model_it_observes():
+    """The tuned filter (w = 1e-4, v = 0.1) observing the linear model itself: its estimate converges to the
+    model's state, relative to that state, with the loop open (rho = 1e9: |K| ~ 2e-9; the filter's gain does not
+    depend on rho), over 1000 steps (20 s).  Why open and why 20 s, measured on sandy loam since issue 14's soil
+    memory: the model's slowest mode, the hull's pitch (0.76 Hz, |lambda| = 0.9957 per step, 4.7 s), is observable
+    (all 32 states; the observability Gramian of the measured channels has its smallest eigenvalue 0.18, larger
+    than the 0.085 before issue 14) but weakly seen (|C_m v| = 0.09 of a unit eigenvector), and the filter's
+    slowest error mode is 0.9902 per step (2 s): the relative error falls as (0.9902 / 0.9957)^k, 0.93 -> 0.17 in
+    300 steps, 0.003 in 1000.  With the loop closed (rho = 0.3) the regulator drives the state down about as fast
+    as the error (both 600-fold in 300 steps) and the relative error stays at 0.8: checked here in absolute terms.
+    A filter forced faster than the loop (``tau``) passes the closed-loop relative check and rides worse on the
+    held-out terrains (``agents/lqr.py``)."""
+    from agents.lqr import MEASURED
+    ctl = LQRController(rho=1e9, q_travel=0.0, w=1e-4, v=0.1)
+    A, C = ctl.model["A"], ctl.model["C"]
+    E = (np.eye(A.shape[0]) - ctl.L @ C[MEASURED]) @ A                   # the estimation error's dynamics
+    assert np.max(np.abs(np.linalg.eigvals(E))) < np.max(np.abs(np.linalg.eigvals(A)))
+    err, _ = _observe(ctl, 1000)
     assert err[-1] < 0.05 and err[-1] < 0.1 * err[0], (err[0], err[-1])
+    closed = LQRController(rho=0.3, q_travel=1e4, w=1e-4, v=0.1)
+    np.testing.assert_array_equal(closed.L, ctl.L)
+    _, e_abs = _observe(closed, 300)
+    assert e_abs[-1] < 0.01 * e_abs[0], (e_abs[0], e_abs[-1])
+
+
+def test_the_filter_has_the_prescribed_degree_of_stability():
+    """A known system with a slow mode the output barely sees: the plain Kalman filter (``tau=None``) leaves its
+    error as slow as the mode; with ``tau`` every error mode decays at least as exp(-t / tau); a ``tau`` far beyond
+    the system's time scales is the plain filter."""
+    from agents.lqr import kalman_gain
+    A = np.array([[0.998, 0.05, 0.0], [-0.05, 0.998, 0.0], [0.0, 0.0, 0.5]])
+    B = np.array([[0.0], [0.1], [1.0]])
+    C = np.array([[0.01, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    model = {"A": A, "B": B, "C": C, "dt": 0.02}
+
+    def radius(L):
+        return np.max(np.abs(np.linalg.eigvals((np.eye(3) - L @ C) @ A)))
+    plain = kalman_gain(model, 1e-6, 1.0, measured=[0, 1], tau=None)
+    assert radius(plain) > 0.99
+    for tau in (0.5, 0.1):
+        assert radius(kalman_gain(model, 1e-6, 1.0, measured=[0, 1], tau=tau)) <= np.exp(-0.02 / tau)
+    np.testing.assert_allclose(kalman_gain(model, 1e-6, 1.0, measured=[0, 1], tau=1e9), plain, rtol=1e-6, atol=1e-12)
+    with pytest.raises(ValueError, match=r"kalman_gain.tau = 0.0 is outside the valid range \(0, inf\)"):
+        kalman_gain(model, 1e-6, 1.0, measured=[0, 1], tau=0.0)
 
 
 def test_the_tuned_lqr_rides_a_training_draw_better_than_passive():
