@@ -209,7 +209,7 @@ def test_the_filter_recovers_the_state_of_the_model_it_observes():
     than the 0.085 before issue 14) but weakly seen (|C_m v| = 0.09 of a unit eigenvector), and the filter's
     slowest error mode is 0.9902 per step (2 s): the relative error falls as (0.9902 / 0.9957)^k, 0.93 -> 0.17 in
     300 steps, 0.003 in 1000.  With the loop closed (rho = 0.3) the regulator drives the state down about as fast
-    as the error (both 600-fold in 300 steps) and the relative error stays at 0.8: checked here in absolute terms.
+    as the error (500- and 600-fold in 300 steps) and the relative error stays at 0.8: checked here in absolute terms.
     A filter forced faster than the loop (``tau``) passes the closed-loop relative check and rides worse on the
     held-out terrains (``agents/lqr.py``)."""
     from agents.lqr import MEASURED
