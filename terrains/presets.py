@@ -19,7 +19,7 @@ import numpy as np
 from terrains import features as F
 from terrains.roughness import iso8608_field
 from terrains.soils import SOILS, get_soil
-from terrains.terrain import Terrain
+from terrains.terrain import MEMORY_REFINE, Terrain
 
 SPLITS = {"train": 0, "test": 1}
 
@@ -50,6 +50,9 @@ class TerrainConfig:
     n_old_ruts: int = 0
     old_rut_depth_m: float = 0.05
     loop_course: bool = False
+    # the soil memory's grid: nodes per elevation cell (``Terrain.memory_refine``; 1, the default: the memory
+    # on the elevation grid; 4 halves the static sinkage error at 1.9x the time, the same comfort: README)
+    memory_refine: int = MEMORY_REFINE
 
     def __post_init__(self):
         for name in ("length_m", "width_m", "cell_m", "patch_m", "soil_corr_m"):
@@ -59,6 +62,9 @@ class TerrainConfig:
         if self.cell_m > 0.5:
             raise ValueError(f"TerrainConfig.cell_m = {self.cell_m} m is outside (0, 0.5]: the track nodes are "
                              "8 cm apart")
+        if isinstance(self.memory_refine, bool) or not isinstance(self.memory_refine, (int, np.integer)) \
+                or not 1 <= self.memory_refine <= 8:
+            raise ValueError(f"TerrainConfig.memory_refine = {self.memory_refine!r} must be an integer in [1, 8]")
         if self.length_m < 20 or self.width_m < 6:
             raise ValueError(f"TerrainConfig: length_m = {self.length_m}, width_m = {self.width_m} must be at "
                              "least 20 x 6 m for the vehicle")
@@ -169,7 +175,7 @@ def make(preset: "str | TerrainConfig", rng: np.random.Generator, **overrides: A
         course = np.array([[0.0, 0.0], [x[-1] - 2.0, 0.0]])
         closed = False
     t = Terrain(elev, c.cell_m, soils, soil_index=soil_index, origin=origin, soil_scale=scale,
-                base_rut=base_rut, course=course, course_closed=closed, name=name)
+                base_rut=base_rut, course=course, course_closed=closed, name=name, memory_refine=c.memory_refine)
     return t
 
 

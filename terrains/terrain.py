@@ -9,10 +9,10 @@ the env ends the episode) instead of clamping or raising an index error.
 The base grids are read-only and shared by every vehicle on the terrain.  The multi-pass state
 (``MultiPassState``: plastic sinkage and residual shear displacement per node) is tiled: only the
 32 x 32-node tiles a vehicle has deformed hold memory.  It lives on a finer grid than the elevation, the
-*memory grid*: the same origin and extent, ``memory_refine`` (default ``MEMORY_REFINE`` = 4) nodes per
-elevation cell, because the ride on soft soil depends on how finely the ruts are remembered:
-``benchmarks/convergence.py --refine`` shows the comfort metrics on sandy loam 10 % low with the memory on
-the 5 cm elevation grid and within 0.5 % of a 6 mm memory at 1.25 cm.  ``Terrain.state`` is the state of the terrain's own vehicle (vehicle 0 of
+*memory grid*: the same origin and extent, ``memory_refine`` (default ``MEMORY_REFINE`` = 1: the elevation
+grid itself) nodes per elevation cell.  With the multi-pass write along each node's path the comfort does not
+depend on it (``benchmarks/convergence.py --memory-refine K``: 5 cm to 6 mm within 0.3 %); the static sinkage
+does (sandy loam +22 % against the string at 5 cm, +11 % at 1.25 cm), at 1.9x the time per substep.  ``Terrain.state`` is the state of the terrain's own vehicle (vehicle 0 of
 a ``Simulator``); keep it for the next run (multi-pass across runs), ``copy()`` it, or ``reset_state()``
 to the terrain's base state (virgin soil plus any ruts the terrain came with).
 """

@@ -7,8 +7,8 @@ the simulator's full state, outputs and multi-pass pools.
 
 The digests were recorded before the restructure of issue 11 (commit e577b7a) and kept bitwise through it;
 issue 12 (the converged track and contact, dt = 2 ms) and issue 13 (the ride calibration, Wong's soil
-memory, the 2.12 m contact, the stiffer first bar) and issue 14 (the carried rut, the multi-pass write along each node's path, the soil memory on a grid four
-times finer than the elevation's; the state vector gained ``rut_carry``) changed the physics on purpose and
+memory, the 2.12 m contact, the stiffer first bar) and issue 14 (the carried rut, the multi-pass write along each node's path, the soil memory's own grid (default: the
+elevation grid); the state vector gained ``rut_carry``) changed the physics on purpose and
 re-recorded them, on this machine kind (x86_64, numpy 2.4, numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
 purpose re-records them (``python tests/test_bitwise.py`` prints the current values) and says so.
 
@@ -32,16 +32,16 @@ import pytest
 PRESETS = ("rigid_rough", "sandy_loam", "driving_area", "snow")
 
 EXPECTED = {
-    "single/rigid_rough": "558cb7e94fb2945d2801da7c454fed9744262d641b798fd2c0543295eb57116d",
-    "single/sandy_loam": "36c2605cfb4f78abcd03225585aa02c8f42d13819801eca6f4d39ea0f2f89cf5",
-    "single/driving_area": "ae0b92b7607992e8ee84d2c12dffa876168b02c30cd4a56a0e4ed34b61cdfead",
-    "single/snow": "94487d761a4a06736361e9c78fea05b06c05db4038c0360ee09161bb78526932",
-    "vector/rigid_rough": "5550ceeb4197ba6faea7022d2508756b138d6cd634143256971c86214713b365",
-    "vector/sandy_loam": "f55388c789381f4d4a3cc4dc977693a397e8d5ce1ec30f57469ddbcb5993fea5",
-    "vector/driving_area": "792171d7096288cffe2dfa0d8089ac1ce8b4c0f5b03d9cdb7f5c6914f471fb0d",
-    "vector/snow": "1099639c35f1c6788638dd2af19fe9078b9e631c88f1b35edde78f0b9a745a63",
-    "simulator/sandy_loam": "382d51c57f4634a1549bb626794a6b8edc420ca0fc6a52fff98c1c3f64af04a5",
-    "simulator/rigid_obstacles": "33816f0c05386e84ac19d90cdcc90bc73daf0f2cf08b2f2f34e05689d3b2dabf",
+    "single/rigid_rough": "9751537d9d9e92004555be5098f6611d799c460914cbe55488da171eedd179b2",
+    "single/sandy_loam": "aab1f1ec8da5723ca2c1bd37d4a360ada6311fa58201f0518387be565c33ed9e",
+    "single/driving_area": "84513f25b9eb028a05df0a562ec926fd617b87accad59e7de9bbbbaaa8dbea2e",
+    "single/snow": "daf337361bba2f3aab9cfa04f474f282be2fb5a6eb86410accfde60c8ee73422",
+    "vector/rigid_rough": "3010115265770282867df0aead65f5d4863e1ffb03297a021d2e10bcae21913a",
+    "vector/sandy_loam": "4a492d67a939de335983c1564b7ce0b121545ae27f0f99a1f51a6e5eaf0563d8",
+    "vector/driving_area": "f1f1266ebfd336969f71012e83983b4724315492ba7cb4c0610df70bd197c37e",
+    "vector/snow": "a02a4515ec4ee621ce59e0baecdd13e01e9aef03e633a264ee29e1644dfd9250",
+    "simulator/sandy_loam": "5c507d7451c43f1b207fc83c77a7be7ba8559b47e9a477cd4a25cdf18a25cab5",
+    "simulator/rigid_obstacles": "8fd295e4e171210fc9a9611ee85316f980a0dd8b961c12eafea3e08bb2f1c230",
 }
 
 

@@ -110,6 +110,11 @@ class EnvConfig:
     # the simulator's x**n and exp(-x) (``Simulator.soil_functions``): "lut" the lookup tables (relative error
     # <= 3.0e-8 n + 1.4e-8, tracked_env/sim/lut.py), "exact" libm (validation runs, the recorded digests)
     soil_functions: str = "lut"
+    # the soil memory's grid, nodes per 5 cm elevation cell, of the terrains the env draws (presets only;
+    # None: the terrains' default ``MEMORY_REFINE`` = 1, the elevation grid).  4 halves the static sinkage's
+    # error on sandy loam (+11 % against +22 %) at 1.9x the time per substep; the comfort is the same within
+    # 0.3 % (README, convergence section)
+    memory_refine: int | None = _f(None, "-", 1, 8, "None: the terrains' default (1)")
     # derived in __post_init__
     n_sub: int = _derived()
     max_steps: int = _derived()
@@ -159,6 +164,7 @@ class EnvConfig:
         if self.split not in ("train", "test"):
             raise ValueError(f"{o}.split = {self.split!r}; valid: 'train', 'test'")
         self._check("terrain_seed")
+        self._check("memory_refine")
         self._terrain()
         self._check("max_episode_steps")
         max_steps = int(math.ceil(self.episode_seconds / self.control_dt - 1e-9))
@@ -213,7 +219,9 @@ class EnvConfig:
                                      f"{type(nm).__name__}")
             put("fixed_terrain", None)
             # one seed stream per preset of the list; each episode picks a preset with the env's generator
-            put("samplers", tuple(TerrainSampler(nm, seed=self.terrain_seed, split=self.split) for nm in names))
+            ov = {} if self.memory_refine is None else {"memory_refine": int(self.memory_refine)}
+            put("samplers", tuple(TerrainSampler(nm, seed=self.terrain_seed, split=self.split, overrides=dict(ov))
+                                  for nm in names))
         else:
             raise ValueError(f"{o}.terrain must be a preset name, a list of them, a TerrainConfig, a TerrainSampler "
                              f"or a Terrain, got {type(terrain).__name__}")

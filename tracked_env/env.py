@@ -78,7 +78,7 @@ class TrackedVehicleEnv(gym.Env):
                  preview_step_m: float = 0.5, previous_action: bool = False, tilt_limit: float = 0.8,
                  vehicle: VehicleParams | None = None, split: str = "train", terrain_seed: int = 0,
                  render_mode: str | None = None, episodes_per_terrain: int = 1, comfort_point: str | None = None,
-                 soil_functions: str = "lut"):
+                 soil_functions: str = "lut", memory_refine: int | None = None):
         super().__init__()
         cfg = EnvConfig("TrackedVehicleEnv", terrain=terrain, target_speed=target_speed,
                         episode_seconds=episode_seconds, control_dt=control_dt, sim_dt=sim_dt,
@@ -86,7 +86,8 @@ class TrackedVehicleEnv(gym.Env):
                         reward_weights=reward_weights, obs_noise=obs_noise, preview=preview,
                         preview_points=preview_points, preview_step_m=preview_step_m,
                         previous_action=previous_action, tilt_limit=tilt_limit, vehicle=vehicle, split=split,
-                        terrain_seed=terrain_seed, comfort_point=comfort_point, soil_functions=soil_functions)
+                        terrain_seed=terrain_seed, comfort_point=comfort_point, soil_functions=soil_functions,
+                        memory_refine=memory_refine)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"TrackedVehicleEnv.render_mode = {render_mode!r}; valid: {self.metadata['render_modes']}")
         self.cfg = cfg

@@ -11,9 +11,9 @@ convergence section):
   per cell (the smaller v dt against the cell): a_v 5 % low at 0.5 ms against 2 ms on a 1.25 cm grid, 15 %
   on the 5 cm grid.  Now a yielding node writes along its path over the substep the sinkage it had at each
   memory node (``contact.write_trace``);
-- the memory lived on the 5 cm elevation grid: now on its own grid, ``MEMORY_REFINE`` (4) nodes per cell
-  (with the path write the comfort no longer depends on it: 5 cm to 6 mm within 0.2 %; static sinkage does,
-  the validation table).
+- the memory lived on the 5 cm elevation grid only: now it has its own grid, ``memory_refine`` nodes per
+  cell (default ``MEMORY_REFINE`` = 1, the elevation grid; with the path write the comfort no longer depends
+  on it: 5 cm to 6 mm within 0.3 %; the static sinkage does, the validation table).
 
 What is asserted, passive at 5 m/s on an ISO 8608 class C strip of sandy loam (one draw, 2 s settle, 8 s
 evaluated; seat a_w,z and the env's a_v weighted offline from the logged seat accelerations, the same
@@ -22,7 +22,7 @@ over 2 / 0.5 ms and 5 cm ... 6 mm: a_v 0.4136-0.4143, a_w,z 0.2480-0.2491):
 
 - 2 ms on the same fine grid (the step);
 - 2 ms on the default grid (the default);
-- 0.5 ms on the default grid, and 2 ms on the elevation grid (``memory_refine=1``): the grid.
+- 0.5 ms on the default grid, and 2 ms on a 1.25 cm grid (``memory_refine=4``): the grid.
 
 Without the path write the third fails (-5 %), without the carried rut the first two (a_w,z +6 %).
 """
@@ -80,9 +80,9 @@ def comfort_of(dt: float, memory_refine: int = MEMORY_REFINE) -> dict:
     return {"a_wz": aw["z"], "a_v": math.sqrt(sum((comfort.K_COMFORT[ax] * aw[ax]) ** 2 for ax in AXES))}
 
 
-REF = (5e-4, 2 * MEMORY_REFINE)
-CASES = {"2 ms, fine grid": (2e-3, 2 * MEMORY_REFINE), "2 ms, default grid": (2e-3, MEMORY_REFINE),
-         "0.5 ms, default grid": (5e-4, MEMORY_REFINE), "2 ms, elevation grid": (2e-3, 1)}
+REF = (5e-4, 8)
+CASES = {"2 ms, fine grid": (2e-3, 8), "2 ms, default grid": (2e-3, MEMORY_REFINE),
+         "0.5 ms, default grid": (5e-4, MEMORY_REFINE), "2 ms, 1.25 cm grid": (2e-3, 4)}
 
 
 @pytest.mark.parametrize("metric", ["a_wz", "a_v"])

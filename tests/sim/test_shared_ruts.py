@@ -138,8 +138,8 @@ def test_a_batch_holds_the_old_ruts_once_per_terrain_slot():
     base_tiles = sum(t.base_state.tiles_used for t in bank.terrains)
     assert base_tiles > 100                                   # sandy loam comes with old ruts
     assert bank.btrut.shape[0] == base_tiles
-    # no vehicle copied them: each holds only the few tiles its settle wrote (about 50 on the memory grid)
-    assert int(sim.tcount.max()) < 0.05 * base_tiles and sim.trut.shape[1] < 0.1 * base_tiles
+    # no vehicle copied them: each holds only the few tiles its settle wrote (about 50)
+    assert int(sim.tcount.max()) < 0.25 * base_tiles and sim.trut.shape[1] <= 64
     for e in range(8):
         t = b.terrain_of(e)
         st = sim.state_of(e)

@@ -78,12 +78,14 @@ def test_base_ruts_are_the_terrains_own_ruts_on_soil_only_with_no_shear_memory()
     """A terrain's own ruts: the rut record is the base rut on soil (its reload line follows from the depth),
     nothing on rigid ground; the second record (residual shear) is 0."""
     rng = np.random.default_rng(4)
-    t = _terrain(rng)
+    t0 = _terrain(rng)
+    # on a memory grid finer than the elevation's (the default is the elevation grid itself)
+    t = Terrain(t0.elevation, t0.cell_m, t0.soils, soil_index=t0.soil_index, origin=t0.origin,
+                base_rut=t0.base_rut, memory_refine=4)
     rut = t.base_rut.astype(np.float64)
     second = t.state.dense("shear").astype(np.float64)
     assert np.all(second == 0.0)
     k = t.memory_refine
-    assert k > 1                                         # the default memory grid is finer than the elevation's
     seen = 0
     for i in range(t.shape[0]):
         for j in range(t.shape[1]):

@@ -32,7 +32,7 @@ TILE = 32
 SHIFT = 5
 MASK = 31
 N_GRID = 8          # grid vector: x0, y0, cell, nx, ny of the elevation grid, then cell, nx, ny of the memory grid
-MEMORY_REFINE = 4   # memory grid nodes per elevation cell, the terrains' default (``terrains.Terrain``)
+MEMORY_REFINE = 1   # memory grid nodes per elevation cell, the terrains' default (``terrains.Terrain``)
 
 
 def memory_grid_shape(nx: int, ny: int, refine: int = MEMORY_REFINE) -> tuple[int, int]:
