@@ -252,8 +252,10 @@ class Terrain:
     # constructors -----------------------------------------------------------------------------------
     @classmethod
     def flat(cls, soil: "SoilParams | str" = "rigid", length_m: float = 60.0, width_m: float = 12.0,
-             cell_m: float = 0.05, origin: tuple[float, float] | None = None) -> "Terrain":
-        """Flat homogeneous ground; the vehicle starts near x = 5 m, y = 0 (origin (-5, -width/2))."""
+             cell_m: float = 0.05, origin: tuple[float, float] | None = None,
+             memory_refine: int = MEMORY_REFINE) -> "Terrain":
+        """Flat homogeneous ground; the vehicle starts near x = 5 m, y = 0 (origin (-5, -width/2));
+        ``memory_refine``: the soil memory's nodes per cell."""
         for name, v in (("length_m", length_m), ("width_m", width_m), ("cell_m", cell_m)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"Terrain.flat: {name} = {v!r} must be a finite number > 0 [m]")
@@ -261,7 +263,8 @@ class Terrain:
         ny = int(round(width_m / cell_m)) + 1
         if origin is None:
             origin = (-5.0, -width_m / 2)
-        return cls(np.zeros((nx, ny)), cell_m, [soil], origin=origin, name=f"flat_{get_soil(soil).name}")
+        return cls(np.zeros((nx, ny)), cell_m, [soil], origin=origin, name=f"flat_{get_soil(soil).name}",
+                   memory_refine=memory_refine)
 
     @classmethod
     def obstacle_course(cls, n_obstacles: int = 6, height_m: float = 0.10, length_m: float = 0.60,

@@ -172,3 +172,22 @@ def test_assign_keeps_the_old_ruts_and_refuses_a_state_below_them():
     sim.reset_state(0)
     assert sim.state_of(0).tiles_used == 0
     np.testing.assert_array_equal(rutted.state.dense(), rutted.base_state.dense())
+
+
+def test_replacing_the_soil_memory_clears_the_rut_records_the_nodes_carry():
+    """A vehicle standing on its rut carries the rut's records (``rut_carry``); after ``reset_state`` or
+    ``assign`` the memory they came from is gone, so are they (else the vehicle would keep sitting on a rut
+    the soil no longer has, at rest for ever: the carry only moves with the ground)."""
+    from tracked_env.sim.layout import N_NODES, ST
+    t = Terrain.flat("sandy_loam", length_m=30.0)
+    sim = Simulator(t)
+    sim.place(0, x=5.0)
+    sim.step(n_substeps=400)                                  # settled: a rut under every loaded node
+    sl = slice(ST.rut_carry, ST.rut_carry + 2 * N_NODES)
+    assert sim.state[0, sl].max() > 1e-3
+    sim.reset_state(0)
+    assert not np.any(sim.state[0, sl]) and t.state.dense().max() == 0.0
+    sim.step(n_substeps=400)
+    assert sim.state[0, sl].max() > 1e-3
+    sim.assign(0, 0)
+    assert not np.any(sim.state[0, sl])

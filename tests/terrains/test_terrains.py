@@ -227,3 +227,10 @@ def test_plot_writes_png(tmp_path):
     t = make("driving_area", np.random.default_rng(0))
     p = plot_terrain(t, tmp_path / "t.png")
     assert p.stat().st_size > 10000
+
+
+def test_flat_ground_takes_a_memory_grid():
+    t = Terrain.flat("sandy_loam", length_m=20.0, width_m=6.0, memory_refine=4)
+    assert t.memory_refine == 4 and t.memory_shape == (4 * (t.shape[0] - 1) + 1, 4 * (t.shape[1] - 1) + 1)
+    with pytest.raises(ValueError, match="memory_refine"):
+        Terrain.flat("sandy_loam", memory_refine=0)

@@ -10,7 +10,7 @@ import numpy as np
 
 from tracked_env.params import N_PARAMS, N_SOIL_COLS, PA, VehicleParams, pack_vehicle
 from tracked_env.sim.layout import (CMD, N_ACT, N_ARMS, N_OPTS, N_SIDES, N_WHEELS, N_CMD, N_OUT, N_STATE, N_WORK,
-                                    OPT_LUT, OUT,
+                                    N_NODES, OPT_LUT, OUT, ST,
                                     STATE, STATUS_DIVERGED, STATUS_OFF_MAP, STATUS_STATE_FULL,
                                     STATUS_UNCONVERGED)
 from tracked_env.sim.state import N_GRID, TILE, MultiPassState, memory_grid_shape, tile_grid_shape
@@ -309,7 +309,9 @@ class Simulator:
             self._bind_terrain_state()
 
     def _assign_state(self, env: int, src) -> None:
-        """Vehicle ``env``'s own tiles := what ``src`` holds beyond its slot's shared old ruts."""
+        """Vehicle ``env``'s own tiles := what ``src`` holds beyond its slot's shared old ruts; the rut records
+        its track nodes carry (``rut_carry``) are cleared: they belonged to the memory replaced."""
+        self.state[env, ST.rut_carry:ST.rut_carry + N_SIDES * N_NODES] = 0.0
         self.tmap[env] = -1
         part = self.state_of(env).own_part(src)
         while part[3] >= self._grow_at:                 # room to drive on before the next growth check
@@ -317,7 +319,9 @@ class Simulator:
         self.state_of(env).set_own(*part)
 
     def reset_state(self, env: int = 0) -> None:
-        """Vehicle ``env``'s soil memory back to its terrain's base state."""
+        """Vehicle ``env``'s soil memory back to its terrain's base state (and its nodes' carried rut records
+        cleared)."""
+        self.state[env, ST.rut_carry:ST.rut_carry + N_SIDES * N_NODES] = 0.0
         self.state_of(env).assign(self.bank.terrains[self.slot[env]].base_state)
 
     @property
