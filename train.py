@@ -323,6 +323,8 @@ def train(a: TrainArgs) -> int:
         model, venv = _new_model(a, hp, venv, out)
     callbacks = CallbackList(_callbacks(a, n_envs, out))
     t0 = time.time()
+    # the line a supervisor (tests/agents/test_agents.py) waits for: from here Ctrl-C saves the model
+    print(f"training {a.algo} for {a.timesteps} steps (Ctrl-C saves the model)", file=sys.stderr, flush=True)
     try:
         model.learn(total_timesteps=a.timesteps, callback=callbacks, reset_num_timesteps=ckpt is None,
                     progress_bar=a.progress, tb_log_name=a.algo)

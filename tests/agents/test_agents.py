@@ -137,9 +137,27 @@ def test_ctrl_c_saves_a_clean_model(tmp_path):
                           "--n-envs", "1", "--out", str(out), "--eval-freq", "0", "--checkpoint-freq", "0",
                           "--episode-seconds", "2", "--no-progress"], cwd=ROOT, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
-    time.sleep(12)
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=120)
+    try:
+        # Ctrl-C once the training loop runs (train.py says so on stderr): a fixed sleep raced the imports and
+        # the kernels' compilation on a loaded CI machine, and a signal lost there left 10M steps to train
+        head = []
+        deadline = time.time() + 300
+        while time.time() < deadline:
+            line = p.stderr.readline()
+            if not line:
+                break
+            head.append(line)
+            if line.startswith("training PPO"):
+                break
+        assert head and head[-1].startswith("training PPO"), "".join(head)[-2000:]
+        time.sleep(3)
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=120)
+        stderr = "".join(head) + stderr
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
     assert p.returncode == 0, stderr[-2000:]
     assert "interrupted" in stderr and (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
     from agents.sb3 import SB3Agent
