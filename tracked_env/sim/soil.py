@@ -18,13 +18,11 @@ from tracked_env.sim.lut import exp_neg, power
 
 
 @njit_inline
-def grid_cell(gv, x, y):
-    """Lower-left node (i, j) and fractions (tx, ty) of (x, y); i = -1 when off the map."""
-    cell = gv[2]
-    nx = int(gv[3])
-    ny = int(gv[4])
-    fx = (x - gv[0]) / cell
-    fy = (y - gv[1]) / cell
+def _cell_of(x0, y0, cell, nx, ny, x, y):
+    """Lower-left node (i, j) and fractions (tx, ty) of (x, y) on the grid of origin (x0, y0), ``cell``, nx x ny
+    nodes; i = -1 when off the map."""
+    fx = (x - x0) / cell
+    fy = (y - y0) / cell
     if not (fx >= 0.0 and fx <= nx - 1 and fy >= 0.0 and fy <= ny - 1):
         return -1, -1, 0.0, 0.0
     i = int(fx)
@@ -37,22 +35,15 @@ def grid_cell(gv, x, y):
 
 
 @njit_inline
+def grid_cell(gv, x, y):
+    """Lower-left node (i, j) and fractions (tx, ty) of (x, y); i = -1 when off the map."""
+    return _cell_of(gv[0], gv[1], gv[2], int(gv[3]), int(gv[4]), x, y)
+
+
+@njit_inline
 def memory_cell(gv, x, y):
     """``grid_cell`` on the memory grid (the multi-pass tiles: ``gv[5:8]``, the elevation grid's origin)."""
-    cell = gv[5]
-    nx = int(gv[6])
-    ny = int(gv[7])
-    fx = (x - gv[0]) / cell
-    fy = (y - gv[1]) / cell
-    if not (fx >= 0.0 and fx <= nx - 1 and fy >= 0.0 and fy <= ny - 1):
-        return -1, -1, 0.0, 0.0
-    i = int(fx)
-    j = int(fy)
-    if i > nx - 2:
-        i = nx - 2
-    if j > ny - 2:
-        j = ny - 2
-    return i, j, fx - i, fy - j
+    return _cell_of(gv[0], gv[1], gv[5], int(gv[6]), int(gv[7]), x, y)
 
 
 @njit_inline
