@@ -297,7 +297,7 @@ def train(a: TrainArgs) -> int:
     err = _check_train_args(a)
     if err:
         return _fail(err)
-    from agents.sb3 import find_checkpoint, load_checkpoint, save_run
+    from agents.sb3 import StopOnSignal, find_checkpoint, load_checkpoint, save_run
     ckpt = None
     if a.resume:
         try:
@@ -321,14 +321,19 @@ def train(a: TrainArgs) -> int:
             return _fail(f"--resume {a.resume!r}: the checkpoint could not be loaded ({type(e).__name__}: {e})")
     else:
         model, venv = _new_model(a, hp, venv, out)
-    callbacks = CallbackList(_callbacks(a, n_envs, out))
+    stop = StopOnSignal()
+    callbacks = CallbackList([stop] + _callbacks(a, n_envs, out))
     t0 = time.time()
-    # the line a supervisor (tests/agents/test_agents.py) waits for: from here Ctrl-C saves the model
-    print(f"training {a.algo} for {a.timesteps} steps (Ctrl-C saves the model)", file=sys.stderr, flush=True)
-    try:
-        model.learn(total_timesteps=a.timesteps, callback=callbacks, reset_num_timesteps=ckpt is None,
-                    progress_bar=a.progress, tb_log_name=a.algo)
-    except KeyboardInterrupt:
+    interrupted = False
+    with stop:
+        # the line a supervisor (tests/agents/test_agents.py) waits for: from here Ctrl-C saves the model
+        print(f"training {a.algo} for {a.timesteps} steps (Ctrl-C saves the model)", file=sys.stderr, flush=True)
+        try:
+            model.learn(total_timesteps=a.timesteps, callback=callbacks, reset_num_timesteps=ckpt is None,
+                        progress_bar=a.progress, tb_log_name=a.algo)
+        except KeyboardInterrupt:
+            interrupted = True                                   # a second Ctrl-C: out of wherever it was
+    if interrupted or stop.interrupted:
         print("interrupted: saving the model as it is", file=sys.stderr)
     save_run(model, venv, out, a.algo, dataclasses.asdict(a))
     print(f"trained {a.algo} for {model.num_timesteps} steps in {time.time() - t0:.0f} s; saved {out / 'model.zip'}")

@@ -324,6 +324,37 @@ class MetricsToTB(BaseCallback):
         return not (self.t_end and time.time() > self.t_end)
 
 
+class StopOnSignal(BaseCallback):
+    """Ctrl-C (SIGINT) ends training at the next env step, cleanly: the handler only sets a flag that
+    ``_on_step`` returns (SB3 stops the rollout and ``learn`` returns), so the signal cannot land in the
+    middle of a kernel compilation, a torch op or a checkpoint write.  A second Ctrl-C raises
+    ``KeyboardInterrupt`` as usual.  Use as a context manager around ``learn``: the previous handler is put
+    back on exit; ``interrupted`` tells whether the signal came."""
+
+    def __init__(self):
+        super().__init__()
+        self.interrupted = False
+        self._old = None
+
+    def _handler(self, signum, frame):
+        if self.interrupted:
+            raise KeyboardInterrupt
+        self.interrupted = True
+
+    def __enter__(self):
+        import signal
+        self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+        signal.signal(signal.SIGINT, self._old)
+        return False
+
+    def _on_step(self) -> bool:
+        return not self.interrupted
+
+
 class Checkpoints(BaseCallback):
     """``write_checkpoint`` into ``folder`` every ``freq`` env steps, at the end of a rollout (SAC / TD3: every
     step; PPO: every n_steps), complete or not there at all."""

@@ -880,7 +880,7 @@ def bearing_fraction(p, delta, delta_down, k_u, rigid, beta):
 
 
 def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, rut, x0, y0, cell, b,
-              ps_prev, dt, v_belt=0.0, rut_cell=None, carry=None, v_ground=0.0):
+              ps_prev, dt, v_belt=0.0, rut_cell=None, carry=None, vel=(0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0)):
     """Terrain and soil under the 28 track nodes of one side.
 
     ``xz`` (28, 2) node positions, hull (x, z); ``u_normals`` (4, 2) span normals (hull x, z);
@@ -896,12 +896,18 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
     pressure ``contact_pressure`` (damping ramped in) and the static ``ps``.
 
     The rut: ``rut`` is on its own grid of ``rut_cell`` [m] (the memory grid; default ``cell``, the same
-    origin).  ``carry`` (28,) the rut record each node left a step before, carried with the ground under the
-    hull-fixed nodes by the hull's speed over it ``v_ground`` [m/s] (along the heading): rut_cr = carry[n] +
-    f (carry[up] - carry[n]), up the node before it (n - 1) for v_ground >= 0, after it otherwise, f =
-    min(1, |v_ground| dt / |x_n - x_up|) (hull x); the chain's upstream end node has no upstream neighbour:
-    (1 - f) carry[n] with the spacing to its one neighbour (fresh soil entering); 0 on rigid ground.  The
-    node's rut is the larger of the grid's and rut_cr where delta > 0 on soil."""
+    origin).  ``carry`` (28,) the rut record each node left a step before (-1: none), moved with the soil
+    under the hull-fixed nodes.  Each node's point moves over the ground at u = vel + R (omega x r) (``vel``
+    world, ``omega`` body, r = (x, y_side, z)); of its horizontal part, the component along the heading
+    (R's first column, horizontal, normalised) drags the soil along the chain, the sideways one across it.
+    Along: rut_cr = c[n] + f (c[up] - c[n]) with c the records (none counted as 0), up the node before it
+    (n - 1) for a forward component >= 0, after it otherwise, f = min(1, |u_along| dt / |x_n - x_up|) (hull
+    x); the chain's upstream end node has no upstream neighbour: (1 - f) c[n] with the spacing to its one
+    neighbour (fresh soil entering).  Across: then rut_cr += min(1, |u_side| dt / (b / 2)) (g - rut_cr), g the
+    grid's rut at the node (bilinear; 0 where delta <= 0).  0 on rigid ground.  The node's rut (delta > 0,
+    soil): rut_cr if the soil under it has been under the track since it came below the surface, i.e. the
+    node has a record (>= 0) and, when f > 0, so has ``up`` (at the end node with f > 0: never); otherwise
+    the larger of g and rut_cr."""
     R = np.asarray(R, float)
     rut_cell = cell if rut_cell is None else rut_cell
     carry = np.zeros(28) if carry is None else np.asarray(carry, float)
@@ -917,15 +923,26 @@ def node_soil(R, pos, y_side, xz, u_normals, elevation, soil_at, scale, soils, r
         sp = soils[sk]
         d = h - wpt[2]
         keq = sp.k_phi if sp.rigid else (sp.k_c / b + sp.k_phi) * float(scale[i, j])
-        up = n - 1 if v_ground >= 0.0 else n + 1
+        u_pt = np.asarray(vel, float) + R @ np.cross(np.asarray(omega, float), [xz[n][0], y_side, xz[n][1]])
+        head = R[:2, 0] / np.linalg.norm(R[:2, 0])
+        u_along = float(u_pt[:2] @ head)
+        u_side = float(u_pt[:2] @ np.array([-head[1], head[0]]))
+        c = np.maximum(carry, 0.0)
+        g = 0.0 if (sp.rigid or d <= 0.0) else bilinear_at(rut, x0, y0, rut_cell, wpt[0], wpt[1])
+        up = n - 1 if u_along >= 0.0 else n + 1
+        has = [carry[k] >= 0.0 for k in range(28)]
         if 0 <= up < 28:
-            f = min(1.0, abs(v_ground) * dt / abs(xz[n][0] - xz[up][0]))
-            cr = carry[n] + f * (carry[up] - carry[n])
+            f = min(1.0, abs(u_along) * dt / abs(xz[n][0] - xz[up][0]))
+            cr = c[n] + f * (c[up] - c[n])
+            under_track = has[n] and (f == 0.0 or has[up])
         else:
             other = n + 1 if up < 0 else n - 1
-            cr = (1.0 - min(1.0, abs(v_ground) * dt / abs(xz[n][0] - xz[other][0]))) * carry[n]
+            f = min(1.0, abs(u_along) * dt / abs(xz[n][0] - xz[other][0]))
+            cr = (1.0 - f) * c[n]
+            under_track = has[n] and f == 0.0
+        cr += min(1.0, abs(u_side) * dt / (0.5 * b)) * (g - cr)
         cr = 0.0 if sp.rigid else cr
-        rr = 0.0 if (sp.rigid or d <= 0.0) else max(bilinear_at(rut, x0, y0, rut_cell, wpt[0], wpt[1]), cr)
+        rr = 0.0 if (sp.rigid or d <= 0.0) else (cr if under_track else max(g, cr))
         # Wong's reload line: k_u = k_0 + A_u z_u with z_u from the rut (a pad: its penalty); a node above its
         # rut (no pressure now) takes the line's stiffness at the rut's depth, k_0 + A_u rut
         if sp.rigid:
@@ -1036,15 +1053,20 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
       line) is written with max semantics at
       ``rut_write_points`` (half width b / 2) of the node's world point (the second record, 0, leaves the
       shear memory as it is).  A write into a tile the full pool cannot allocate is dropped and reported
-      (``full``).  In motion the write follows the node's path over the step: ds = v dt along the heading (v
-      the hull's speed over the ground along it), from the node's point less ds to the point, the plastic
-      sinkage rising from z0 (the node's record of the step before, ``carry_prev``; where that is 0, z now)
-      to z now.  Per lateral offset m of ``rut_write_points`` a line from (point - ds heading + m cell
-      lateral) along ds heading, sampled at q / n of it (q = 0..n, n = int(|ds| / (cell / 2)) + 2); each
-      sample's nearest memory node whose position projects at s in (0, 1] of the line (s = (node - line
-      start) . heading / ds) takes z0 + s (z - z0).  At rest (|ds| < cell / 1000) the point write above.
+      (``full``).  In motion the write follows the node's path over the step: the displacement D = u dt, u
+      the horizontal part of its point's velocity vel + R (omega x r) (its own: in a turn each track's and
+      each end's differs), from the node's point less D to the point, the plastic sinkage rising from z0
+      (the node's record of the step before, ``carry_prev``; where that is <= 0, z now) to z now.  Per
+      lateral offset m (m = -M..M, M = int((b / 2) / (cell / 2))) a line from (point - D + m (cell / 2)
+      lateral) along D, sampled at
+      q / n of it (q = 0..n, n = int(|D| / (cell / 2)) + 2); each sample's nearest memory node whose position
+      projects at s in (0, 1] of the line (s = (node - line start) . D / |D|^2) takes z0 + s (z - z0).  At
+      rest (|D| < cell / 1000) the same lines along the node's own length of track instead, from hr behind
+      its point to hf ahead of it along the heading, all at z now (the point write above where hf + hr is
+      below cell / 1000).
     * Rut carry: every node's record for the next step is the larger of its ``rut`` and ``rut_cr``, raised to
-      the plastic sinkage where it yields (``rut_carry`` (28,) in the result).
+      the plastic sinkage where it yields, where it is below the original surface on soil (delta > 0, not
+      rigid, on the map); -1 (none) elsewhere (``rut_carry`` (28,) in the result).
     * Repetitive shear (j_rep > 0, soil): the shear displacement of the soil element is
       ``repeated_shear(|j|, j_r, j_rep)``, j_r the pool's second record at the grid node nearest the node's
       world point (rounded as ``rut_write_points`` rounds); Janosi-Hanamoto takes it, the direction stays
@@ -1091,7 +1113,31 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
                sink_tot=0.0,
                sink_w=0.0, sink_max=-math.inf, thrust=0.0, normal_drag=0.0, ground_force=np.zeros(3),
                full=False, scale_F=0.0, scale_T=0.0, scale_j=np.zeros(n_nodes),
-               rut_carry=np.array([max(nd.get("rut", 0.0), nd.get("rut_cr", 0.0)) for nd in nodes], float))
+               rut_carry=np.array([max(nd.get("rut", 0.0), nd.get("rut_cr", 0.0))
+                                   if nd["soil"] >= 0 and nd["rigid"] < 0.5 and nd["delta"] > 0.0 else -1.0
+                                   for nd in nodes], float))
+
+    def line_write(end, dpath, z0, z1, wpt):
+        """The lines across the width along dpath ending at ``end``, z from z0 to z1 (or the point write)."""
+        ds = float(np.linalg.norm(dpath))
+        if ds < 1e-3 * mcell:
+            for i, jj in rut_write_points(wpt[0], wpt[1], lateral, 0.5 * b, x0, y0, mcell, mnx, mny):
+                if not pool.write_max(i, jj, z1, 0.0):
+                    res["full"] = True
+            return
+        n_s = int(ds / (0.5 * mcell)) + 2
+        m_max = int(0.5 * b / (0.5 * mcell))
+        for m in range(-m_max, m_max + 1):
+            start = end - dpath + m * 0.5 * mcell * np.array([lateral[0], lateral[1]], float)
+            for q in range(n_s + 1):
+                pt = start + (q / n_s) * dpath
+                i = math.floor((pt[0] - x0) / mcell + 0.5)
+                jj = math.floor((pt[1] - y0) / mcell + 0.5)
+                if not (0 <= i < mnx and 0 <= jj < mny):
+                    continue
+                sf = float((np.array([x0 + i * mcell, y0 + jj * mcell]) - start) @ dpath) / (ds * ds)
+                if 0.0 < sf <= 1.0 and not pool.write_max(i, jj, z0 + sf * (z1 - z0), 0.0):
+                    res["full"] = True
 
     def on_hull(r, f):
         res["Fh"] += f
@@ -1108,6 +1154,14 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
     if abs(v_ground) <= 0.05 or (ahead_over_ground and n_exit < 25) or (not ahead_over_ground and n_exit > 5):
         n_exit = -1                                       # standing, or the soil does not leave the track here
     d_exit = -2.0 * cell if ahead_over_ground else 2.0 * cell
+    # the rut's exit node: the last loaded node on soil (not rigid) in the direction the ground flows along
+    # this track, i.e. of the velocity of the body point (0, y_side, 0) along the heading, when that moves
+    # more than a thousandth of a memory cell in the step
+    u_side = float((vel + R @ _cross(omega, np.array([0.0, y_side, 0.0])))[:2] @ np.asarray(heading[:2], float))
+    on_soil = [n for n in loaded if nodes[n]["rigid"] < 0.5]
+    n_rut_exit = -1
+    if on_soil and abs(u_side) * dt > 1e-3 * mcell:
+        n_rut_exit = max(on_soil) if u_side >= 0.0 else min(on_soil)
     for k, n in enumerate(walk):
         nd = nodes[n]
         p = nd["p"]
@@ -1150,28 +1204,23 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
             # the elastic-plastic pressure only (damping is kept out of the multi-pass state)
             z_plastic = nd["delta"] - nd["ps"] / max(nd["k_u"], nd["k_u0"] + nd["a_u"] * nd["delta"])
             res["rut_carry"][n] = max(res["rut_carry"][n], z_plastic)
-            ds = v_ground * dt
-            if abs(ds) < 1e-3 * mcell:
-                for i, jj in rut_write_points(wpt[0], wpt[1], lateral, 0.5 * b, x0, y0, mcell, mnx, mny):
-                    if not pool.write_max(i, jj, z_plastic, 0.0):
-                        res["full"] = True
-            else:
-                zprev = 0.0 if carry_prev is None else float(carry_prev[n])
-                z0 = zprev if zprev > 0.0 else z_plastic
-                n_s = int(abs(ds) / (0.5 * mcell)) + 2
+            # the node's own path over the ground in the step: its point's horizontal velocity times dt
+            dpath = (vel + R @ _cross(omega, body[n]))[:2] * dt
+            zprev = -1.0 if carry_prev is None else float(carry_prev[n])
+            if np.linalg.norm(dpath) < 1e-3 * mcell:
+                # standing: the node's own length of track, from hr behind it to hf ahead along the heading,
+                # at its sinkage now
                 hh = np.array([heading[0], heading[1]], float)
-                m_max = int(0.5 * b / mcell)
-                for m in range(-m_max, m_max + 1):
-                    start = wpt[:2] - ds * hh + m * mcell * np.array([lateral[0], lateral[1]], float)
-                    for q in range(n_s + 1):
-                        pt = start + (q / n_s) * ds * hh
-                        i = math.floor((pt[0] - x0) / mcell + 0.5)
-                        jj = math.floor((pt[1] - y0) / mcell + 0.5)
-                        if not (0 <= i < mnx and 0 <= jj < mny):
-                            continue
-                        sf = float((np.array([x0 + i * mcell, y0 + jj * mcell]) - start) @ hh) / ds
-                        if 0.0 < sf <= 1.0 and not pool.write_max(i, jj, z0 + sf * (z_plastic - z0), 0.0):
-                            res["full"] = True
+                line_write(wpt[:2] + nd["hf"] * hh, (nd["hf"] + nd["hr"]) * hh, z_plastic, z_plastic, wpt)
+            else:
+                line_write(wpt[:2], dpath, zprev if zprev > 0.0 else z_plastic, z_plastic, wpt)
+        if n == n_rut_exit:
+            # the soil leaving the track keeps the record of its last loaded node
+            wpt = pos + R @ body[n]
+            rec = res["rut_carry"][n]
+            zprev = -1.0 if carry_prev is None else float(carry_prev[n])
+            line_write(wpt[:2], (vel + R @ _cross(omega, body[n]))[:2] * dt, zprev if zprev > 0.0 else rec, rec,
+                       wpt)
         # shear
         jm = math.hypot(j[0], j[1])
         f_s = np.zeros(3)

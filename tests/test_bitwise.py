@@ -8,7 +8,9 @@ the simulator's full state, outputs and multi-pass pools.
 The digests were recorded before the restructure of issue 11 (commit e577b7a) and kept bitwise through it;
 issue 12 (the converged track and contact, dt = 2 ms) and issue 13 (the ride calibration, Wong's soil
 memory, the 2.12 m contact, the stiffer first bar) and issue 14 (the carried rut, the multi-pass write along each node's path, the soil memory's own grid (default: the
-elevation grid); the state vector gained ``rut_carry``) changed the physics on purpose and
+elevation grid); the state vector gained ``rut_carry``; then each node's own ground velocity for the carry
+and the write, the record kept where the soil was under the track (NO_RECORD elsewhere, also on pavement:
+the rigid digests changed too), the footprint write at rest and the rut's exit write) changed the physics on purpose and
 re-recorded them, on this machine kind (x86_64, numpy 2.4, numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
 purpose re-records them (``python tests/test_bitwise.py`` prints the current values) and says so.
 
@@ -32,16 +34,16 @@ import pytest
 PRESETS = ("rigid_rough", "sandy_loam", "driving_area", "snow")
 
 EXPECTED = {
-    "single/rigid_rough": "9751537d9d9e92004555be5098f6611d799c460914cbe55488da171eedd179b2",
-    "single/sandy_loam": "aab1f1ec8da5723ca2c1bd37d4a360ada6311fa58201f0518387be565c33ed9e",
-    "single/driving_area": "84513f25b9eb028a05df0a562ec926fd617b87accad59e7de9bbbbaaa8dbea2e",
-    "single/snow": "daf337361bba2f3aab9cfa04f474f282be2fb5a6eb86410accfde60c8ee73422",
-    "vector/rigid_rough": "3010115265770282867df0aead65f5d4863e1ffb03297a021d2e10bcae21913a",
-    "vector/sandy_loam": "4a492d67a939de335983c1564b7ce0b121545ae27f0f99a1f51a6e5eaf0563d8",
-    "vector/driving_area": "f1f1266ebfd336969f71012e83983b4724315492ba7cb4c0610df70bd197c37e",
-    "vector/snow": "a02a4515ec4ee621ce59e0baecdd13e01e9aef03e633a264ee29e1644dfd9250",
-    "simulator/sandy_loam": "5c507d7451c43f1b207fc83c77a7be7ba8559b47e9a477cd4a25cdf18a25cab5",
-    "simulator/rigid_obstacles": "8fd295e4e171210fc9a9611ee85316f980a0dd8b961c12eafea3e08bb2f1c230",
+    "single/rigid_rough": "de6feab30b714d2bb910436d42fc692aae96ec8f02d76590ac8c722f4b4e4241",
+    "single/sandy_loam": "33af2c58486f3bd96ea339ba96fa5d120d004cd24cd51a13b5696520e3364e60",
+    "single/driving_area": "8c8c94236c871358537b7da2f4643c2364b781fcf2ac3a3a6e6b2c499a7a4e74",
+    "single/snow": "c55a2c0aab740d93d9adbe28ed36cea980c0ebcb7a78ce3971b637f39b543ebb",
+    "vector/rigid_rough": "c35e0acd14e9342ca6eb2269364b1e994b1e4899d67d1214c0d76990389bacd9",
+    "vector/sandy_loam": "200ab5e4d8f1b3aa844eadd8a9c2a7a1d2758136d03d8cde255498711b24242f",
+    "vector/driving_area": "3773a3f81759769f95b80bd4db40f72babe9ed155f815ecb5d00720070629028",
+    "vector/snow": "db697c75ace48ed8991aba407bf4e60778225aefe1f0fcab79bdbf16ab3b555b",
+    "simulator/sandy_loam": "55f499ad23c088c93f5ceb321e4265b773509ce4744f6698143d2ee9baf4b6a4",
+    "simulator/rigid_obstacles": "3609dffa7dac645d5d065af4f5e1f6ff35f63f83b41406c996c1da6ebf2c1376",
 }
 
 

@@ -152,7 +152,13 @@ def test_ctrl_c_saves_a_clean_model(tmp_path):
         assert head and head[-1].startswith("training PPO"), "".join(head)[-2000:]
         time.sleep(3)
         p.send_signal(signal.SIGINT)
-        stdout, stderr = p.communicate(timeout=120)
+        try:
+            stdout, stderr = p.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            stdout, stderr = p.communicate()
+            pytest.fail("train.py did not stop within 120 s of Ctrl-C; its stderr:\n"
+                        + ("".join(head) + stderr)[-3000:])
         stderr = "".join(head) + stderr
     finally:
         if p.poll() is None:

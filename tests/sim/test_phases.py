@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 import naive
 from tracked_env.params import PA, SoilParams, VehicleParams, pack_soil, pack_vehicle
 from tracked_env.sim import contact, driver, hull, running_gear, track
-from tracked_env.sim.layout import CM, N_CMD, N_NODE_ROWS, N_NODES, N_OUT, N_STATE, N_WORK, NR, OT, ST, W
+from tracked_env.sim.layout import CM, NO_RECORD, N_CMD, N_NODE_ROWS, N_NODES, N_OUT, N_STATE, N_WORK, NR, OT, ST, W
 from tracked_env.sim.state import MultiPassState, no_shared_tiles
 
 RTOL = 1e-12
@@ -520,7 +520,8 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
         R = np.ascontiguousarray(rot.as_matrix())
         pos = np.array([rng.uniform(-1, 1), rng.uniform(-0.5, 0.5), -vp.ground_z + rng.uniform(-0.04, 0.02)])
         ys = (0.5 if side == 0 else -0.5) * vp.track_gauge
-        dprev = rng.uniform(0.0, 1.5e5, (2, N_NODES))                # the previous substep's pressures [Pa]
+        # the previous substep's pressures [Pa] (the damping's rate); a third of the nodes bore none
+        dprev = np.where(rng.random((2, N_NODES)) < 0.3, 0.0, rng.uniform(0.0, 1.5e5, (2, N_NODES)))
         st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = dprev.ravel()
         v_belt = float(rng.uniform(-6.0, 6.0))
         wk[W.v_belt + side] = v_belt
@@ -528,9 +529,17 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
         # every fourth trial fast enough that the carry moves a whole node spacing (f = 1)
         vel = rng.uniform(-8.0, 8.0, 3) * (30.0 if trial % 4 == 0 else 1.0)
         st[ST.vel:ST.vel + 3] = vel
-        carry = np.where(rng.random((2, N_NODES)) < 0.7, rng.uniform(0.0, 0.06, (2, N_NODES)), 0.0)
+        # yaw, pitch and roll rates: every node moves over the ground at its own velocity (a pivot turn in
+        # every fifth trial: no hull speed at all)
+        if trial % 5 == 0:
+            vel[:] = 0.0
+            st[ST.vel:ST.vel + 3] = 0.0
+        omega = rng.uniform(-1.0, 1.0, 3) * np.array([0.5, 0.5, 2.0])
+        st[ST.omega:ST.omega + 3] = omega
+        # rut records: most nodes have one, some none (NO_RECORD: placed, or the memory replaced)
+        u_rec = rng.random((2, N_NODES))
+        carry = np.where(u_rec < 0.6, rng.uniform(0.0, 0.06, (2, N_NODES)), np.where(u_rec < 0.85, 0.0, NO_RECORD))
         st[ST.rut_carry:ST.rut_carry + 2 * N_NODES] = carry.ravel()
-        hxy = R[:2, 0] / np.linalg.norm(R[:2, 0])
         # the ruts in the vehicle's own pool, in the terrain slot's shared pool, or split over both (the
         # kernel reads the larger of the two per node)
         own, shared, rut_ref = (mp, none, rut) if trial % 3 == 0 else (none, mp, rut) if trial % 3 == 1 else \
@@ -540,7 +549,7 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
         assert status == 0
         ref = naive.node_soil(R, pos, ys, xz, normals, elev.astype(np.float64), sidx, sscale, SOILS, rut_ref,
                               gv[0], gv[1], gv[2], b, dprev[side], dt, v_belt, rut_cell=gv[5], carry=carry[side],
-                              v_ground=float(vel[:2] @ hxy))
+                              vel=vel, omega=omega)
         for n, r in enumerate(ref):
             assert r is not None
             col = nodes[:, n]
@@ -555,6 +564,11 @@ def test_node_soil_against_the_reference_on_a_random_terrain():
             _close(col[NR.rut_cr], r["rut_cr"], 0.1)
             seen["carried"] = seen.get("carried", 0) + (r["rut_cr"] > 0 and r["rut"] == r["rut_cr"]
                                                         and r["delta"] > 0)
+            # the record kept although the grid reads deeper there (the soil was under the track)
+            wpt = pos + R @ np.array([xz[n][0], ys, xz[n][1]])
+            g_here = naive.bilinear_at(rut_ref, gv[0], gv[1], gv[5], wpt[0], wpt[1])
+            seen["held"] = seen.get("held", 0) + (r["delta"] > 0 and not r["rigid"] and g_here > r["rut"] + 1e-6)
+            seen["grid"] = seen.get("grid", 0) + (r["delta"] > 0 and not r["rigid"] and r["rut"] > r["rut_cr"] + 1e-6)
             if r["rigid"]:
                 _close(col[[NR.gnx, NR.gny, NR.gnz]], [r["gnx"], r["gny"], r["gnz"]], 1.0, rtol=1e-11)
             if "ddu" in r:

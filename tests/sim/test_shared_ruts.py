@@ -176,9 +176,11 @@ def test_assign_keeps_the_old_ruts_and_refuses_a_state_below_them():
 
 def test_replacing_the_soil_memory_clears_the_rut_records_the_nodes_carry():
     """A vehicle standing on its rut carries the rut's records (``rut_carry``); after ``reset_state`` or
-    ``assign`` the memory they came from is gone, so are they (else the vehicle would keep sitting on a rut
-    the soil no longer has, at rest for ever: the carry only moves with the ground)."""
-    from tracked_env.sim.layout import N_NODES, ST
+    ``assign`` the memory they came from is gone, so are they (``NO_RECORD``: else the vehicle would keep
+    sitting on a rut the soil no longer has, at rest for ever, the carry only moving with the ground; and a
+    node whose soil was under the track reads its record, not the grid, so a memory assigned with deeper
+    ruts would go unseen)."""
+    from tracked_env.sim.layout import N_NODES, NO_RECORD, ST
     t = Terrain.flat("sandy_loam", length_m=30.0)
     sim = Simulator(t)
     sim.place(0, x=5.0)
@@ -186,8 +188,18 @@ def test_replacing_the_soil_memory_clears_the_rut_records_the_nodes_carry():
     sl = slice(ST.rut_carry, ST.rut_carry + 2 * N_NODES)
     assert sim.state[0, sl].max() > 1e-3
     sim.reset_state(0)
-    assert not np.any(sim.state[0, sl]) and t.state.dense().max() == 0.0
+    assert np.all(sim.state[0, sl] == NO_RECORD) and t.state.dense().max() == 0.0
     sim.step(n_substeps=400)
     assert sim.state[0, sl].max() > 1e-3
     sim.assign(0, 0)
-    assert not np.any(sim.state[0, sl])
+    assert np.all(sim.state[0, sl] == NO_RECORD)
+    # the standing vehicle given a memory with a 40 mm rut everywhere (deeper than its own, 5-25 mm): at the
+    # next substep every node bearing on the soil stands on that rut
+    sim.step(n_substeps=400)
+    loaded = sim.state[0, ST.ps_prev:ST.ps_prev + 2 * N_NODES] > 0.0
+    assert loaded.sum() > 20 and sim.state[0, sl][loaded].max() < 0.035
+    deep = MultiPassState.zeros(t.memory_shape, capacity=256)
+    deep.write_dense(np.full(t.memory_shape, 0.04), np.zeros(t.memory_shape))
+    sim.assign(0, 0, deep)
+    sim.step(n_substeps=1)
+    assert np.all(sim.state[0, sl][loaded] >= 0.04 - 1e-6), sim.state[0, sl][loaded]

@@ -18,7 +18,7 @@ from terrains import SOILS
 from tracked_env.params import VehicleParams, pack_soil
 from tracked_env.sim import contact, hull
 from tracked_env.sim import soil as K
-from tracked_env.sim.layout import N_NODE_ROWS, N_NODES, N_OUT, N_STATE, N_WORK, NR, OT, ST, W
+from tracked_env.sim.layout import NO_RECORD, N_NODE_ROWS, N_NODES, N_OUT, N_STATE, N_WORK, NR, OT, ST, W
 from tracked_env.sim.state import TILE, MultiPassState, no_shared_tiles
 
 B = 0.3
@@ -244,7 +244,7 @@ def test_node_forces_writes_wongs_rut_and_the_exit_shear_and_reads_the_residual_
             pool.nodes[(int(i), int(j))] = [float(dr[i, j]), float(ds[i, j])]
         gv = a["gv"]
         names = {f: getattr(NR, f) for f in ("hf", "hr", "delta", "p", "ps", "yld", "soil", "k_u", "k_u0", "a_u",
-                                             "j_rep", "rigid", "coh", "tan_phi", "k_shear", "w_front", "w_rear",
+                                             "rut", "rut_cr", "j_rep", "rigid", "coh", "tan_phi", "k_shear", "w_front", "w_rear",
                                              "gnx", "gny", "gnz", "x", "z")}
         nd = [{f: float(a["nodes"][r, n]) for f, r in names.items()} for n in range(N_NODES)]
         j_old = a["st"][ST.j + 2 * N_NODES * s:ST.j + 2 * N_NODES * (s + 1)].reshape(N_NODES, 2)
@@ -302,11 +302,12 @@ def test_node_soil_takes_wongs_stiffness_of_the_rut_under_each_node_as_the_refer
         ys = (0.5 if side == 0 else -0.5) * vp.track_gauge
         dprev = rng.uniform(0.0, 1e5, (2, N_NODES))
         st[ST.ps_prev:ST.ps_prev + 2 * N_NODES] = dprev.ravel()
+        st[ST.rut_carry:ST.rut_carry + 2 * N_NODES] = NO_RECORD        # just placed: the ruts are the grid's
         wk[W.v_belt + side] = 1.0
         assert contact.node_soil(R, pos, st, side, ys, b, 1e-3, nodes, wk, elev, sidx, sscale, table, gv,
                                  mp.tile_map, mp.rut, *no_shared_tiles(mp.tile_map.shape)[:2]) == 0
         ref = naive.node_soil(R, pos, ys, xz, normals, elev.astype(np.float64), sidx, sscale, soils, rut, x0, y0,
-                              cell, b, dprev[side], 1e-3, 1.0)
+                              cell, b, dprev[side], 1e-3, 1.0, carry=np.full(N_NODES, NO_RECORD))
         for n, r in enumerate(ref):
             col = nodes[:, n]
             for key in ("k_u", "k_u0", "a_u", "j_rep"):

@@ -29,15 +29,15 @@ def _cases(misses):
 
 
 # measured on the ride-calibrated vehicle of issue 13 (2.12 m contact, 0.232 m tracks, trimmed preloads, the
-# 2500 N m/rad first bar) with Wong's k_u = k_0 + A_u z_u in the model and in the moving string alike
-STATIC_MISSES = {"sandy_loam": "measured +19.9 %", "clayey_soil": "measured +32.3 %",
-                 "lete_sand": "measured +16.0 %"}
+# 2500 N m/rad first bar) with Wong's k_u = k_0 + A_u z_u in the model and in the moving string alike, on issue
+# 14's soil memory after its review (each node's own ground velocity, the record kept where the soil is under
+# the track, the rut's exit write; ``python -m tracked_env.validate``).  Sandy loam's static sinkage sits at
+# the tolerance (+10.02 %); LETE sand's (+6.0 %) and sandy loam's compaction (+23.2 %) now pass
+STATIC_MISSES = {"sandy_loam": "measured +10.0 %", "clayey_soil": "measured +22.0 %"}
 THRUST_MISSES = {}
-RUT_MISSES = {"dry_sand": "measured +39.4 %", "sandy_loam": "measured +55.3 %", "clayey_soil": "measured +91.2 %",
-              "lete_sand": "measured +39.6 %"}
-# sandy loam: +23.5 % with the 1800 N m/rad first bar, +25.4 % with 2500 (the towed vehicle's attitude)
-COMPACTION_MISSES = {"dry_sand": "measured +39.4 %", "sandy_loam": "measured +25.4 %", "lete_sand": "measured +591 %",
-                     "snow": "measured +33.5 %"}
+RUT_MISSES = {"dry_sand": "measured +36.3 %", "sandy_loam": "measured +50.3 %", "clayey_soil": "measured +82.5 %",
+              "lete_sand": "measured +34.6 %"}
+COMPACTION_MISSES = {"dry_sand": "measured +35.3 %", "lete_sand": "measured +590 %", "snow": "measured +29.8 %"}
 
 
 @pytest.mark.parametrize("soil", SOILS)

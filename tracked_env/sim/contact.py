@@ -14,7 +14,7 @@ import math
 
 from tracked_env.jit import njit, njit_inline
 from tracked_env.sim.hull_frame import add_hull_force, to_world
-from tracked_env.sim.layout import (LAST_VERTEX, NR, N_FRONT, N_NODES, N_SEG, N_WHEELS, OT, ST, STATUS_OFF_MAP,
+from tracked_env.sim.layout import (LAST_VERTEX, NO_RECORD, NR, N_FRONT, N_NODES, N_SEG, N_WHEELS, OT, ST, STATUS_OFF_MAP,
                                     STATUS_STATE_FULL, W)
 from tracked_env.sim.soil import (bilinear, bilinear_grad, grid_cell, janosi_hanamoto, memory_cell, nearest_node,
                                   contact_pressure, plastic_sinkage, reload_stiffness, repeated_shear, soil_row)
@@ -48,45 +48,62 @@ def write_rut(tmap, trut, tpmax, tcount, gv, x, y, eyx, eyy, half_width, delta, 
 
 
 @njit_inline
-def write_trace(tmap, trut, tpmax, tcount, gv, x, y, hx, hy, eyx, eyy, half_width, ds, z0, z1):
-    """Multi-pass update along the path a yielding node took over the substep: it moved ``ds`` [m] along the
-    hull's heading (hx, hy) (signed; world, horizontal) to the world point (x, y), its plastic sinkage rising
-    from z0 to z1 [m].  Every memory-grid node the path passes (across the track width: lines one memory
-    cell apart along the lateral unit vector (eyx, eyy), each sampled every half cell, a sample's nearest
-    node) whose position along the heading lies in (0, 1] of the step takes the sinkage the node had there,
-    z0 + s (z1 - z0), with max semantics: the rut a memory node keeps is the node's at the memory node, not
-    the largest of the samples written into its cell (a bias that would grow with the samples per cell, the
-    smaller v dt).  At rest (|ds| below a thousandth of a cell) the point write ``write_rut``.  False when the
-    state pool is full."""
+def write_trace(tmap, trut, tpmax, tcount, gv, x, y, dx, dy, eyx, eyy, half_width, z0, z1):
+    """Multi-pass update along the path a yielding node took over the substep: it moved by (dx, dy) [m] over
+    the ground (world, horizontal: its own ground velocity times dt, so in a turn the outer track's nodes
+    travel further than the inner's, and a node at the end of the track moves sideways) to the world point
+    (x, y), its plastic sinkage rising from z0 to z1 [m].  Every memory-grid node the path passes (across
+    the track width: lines half a memory cell apart along the hull's lateral unit vector (eyx, eyy), each
+    sampled every half cell, a sample's nearest node: whatever the heading, a line crosses every node's
+    cell within a quarter cell of its centre, over more than half a cell, so no node inside the swept band
+    is missed) whose projection on the path lies in (0, 1] of it
+    takes the sinkage the node had there, z0 + s (z1 - z0), with max semantics: the rut a memory node keeps
+    is the node's at the memory node, not the largest of the samples written into its cell (a bias that
+    would grow with the samples per cell, the smaller v dt).  At rest (a path below a thousandth of a cell)
+    the point write ``write_rut``.  False when the state pool is full."""
     cell = gv[5]
-    if abs(ds) < 1e-3 * cell:
+    ll = dx * dx + dy * dy
+    if ll < 1e-6 * cell * cell:
         return write_rut(tmap, trut, tpmax, tcount, gv, x, y, eyx, eyy, half_width, z1, 0.0)
     nx = int(gv[6])
     ny = int(gv[7])
-    nb = int(half_width / cell)
-    ns = int(abs(ds) / (0.5 * cell)) + 2
+    hc = 0.5 * cell
+    nb = int(half_width / hc)
+    ns = int(math.sqrt(ll) / hc) + 2
     ok = True
     for m in range(-nb, nb + 1):
-        ox = x - ds * hx + m * cell * eyx
-        oy = y - ds * hy + m * cell * eyy
+        ox = x - dx + m * hc * eyx
+        oy = y - dy + m * hc * eyy
         li = -1
         lj = -1
         for q in range(ns + 1):
             f = q / ns
-            ii = int(math.floor((ox + f * ds * hx - gv[0]) / cell + 0.5))
-            jj = int(math.floor((oy + f * ds * hy - gv[1]) / cell + 0.5))
+            ii = int(math.floor((ox + f * dx - gv[0]) / cell + 0.5))
+            jj = int(math.floor((oy + f * dy - gv[1]) / cell + 0.5))
             if ii == li and jj == lj:
                 continue
             li = ii
             lj = jj
             if ii < 0 or ii >= nx or jj < 0 or jj >= ny:
                 continue
-            sf = ((gv[0] + ii * cell - ox) * hx + (gv[1] + jj * cell - oy) * hy) / ds
+            sf = ((gv[0] + ii * cell - ox) * dx + (gv[1] + jj * cell - oy) * dy) / ll
             if sf <= 0.0 or sf > 1.0:
                 continue
             if not tile_write_max(tmap, trut, tpmax, tcount, ii, jj, z0 + sf * (z1 - z0), 0.0):
                 ok = False
     return ok
+
+
+@njit_inline
+def ground_velocity(R, vel, om, x, ys, z):
+    """Horizontal world velocity [m/s] of the hull-fixed point (x, ys, z) (body) over the ground:
+    vel + R (om x r), ``om`` the body angular velocity (yaw turns the two tracks' nodes at different speeds
+    and moves the ends of a track sideways; pitch moves the nodes below the CG fore and aft)."""
+    wx = om[1] * z - om[2] * ys
+    wy = om[2] * x - om[0] * z
+    wz = om[0] * ys - om[1] * x
+    return (vel[0] + R[0, 0] * wx + R[0, 1] * wy + R[0, 2] * wz,
+            vel[1] + R[1, 0] * wx + R[1, 1] * wy + R[1, 2] * wz)
 
 
 @njit_inline
@@ -134,11 +151,16 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
     """
     status = 0
     vb = wk[W.v_belt + s]
-    # the hull's speed over the ground along its heading: the soil moves rearwards under the hull-fixed nodes
+    # the hull's heading and lateral axis over the ground: the soil moves under the hull-fixed nodes at each
+    # node's own ground velocity, along the chain by its heading component, sideways by the lateral one
     hxx = R[0, 0]
     hyy = R[1, 0]
     hn = math.sqrt(hxx * hxx + hyy * hyy)
-    vfw = (st[ST.vel] * hxx + st[ST.vel + 1] * hyy) / hn if hn > 1e-12 else 0.0
+    if hn > 1e-12:
+        hxx /= hn
+        hyy /= hn
+    vel = st[ST.vel:ST.vel + 3]
+    om = st[ST.omega:ST.omega + 3]
     cbase = ST.rut_carry + s * N_NODES
     for nidx in range(N_NODES):
         wx, wy, wz = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
@@ -154,38 +176,59 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
         if not rig_:
             keq_ *= soil_scale[ni, nj]     # per-node scatter of the Bekker moduli
         d = h - wz
-        # the rut under the node.  The grid holds every pass (read bilinearly, as the surface); the soil the
-        # node itself compacted a substep ago is carried with the ground (upwind between the node and the
-        # one ahead of it over the ground, by the hull's speed over it, like ``ps_prev``): the grid alone
-        # would give back only a blend of the node's rut with its neighbours' (it is written at the
-        # nearest grid node), so the node would reload on the virgin curve and creep deeper every substep,
-        # by an amount that depends on dt.  At rest the node sits on exactly its own rut
+        # the rut under the node.  The grid holds every pass (read bilinearly, as the surface; above the
+        # original surface a node cannot touch the soil, ruts only lower it: no lookup).  Each node also
+        # carries a record of the soil under it, moved with the ground like ``ps_prev``: upwind between the
+        # node and the one ahead of it over the ground by the node's own ground speed along the heading (in a
+        # turn the outer track's faster than the inner's, whose nodes can move backwards), and towards the
+        # grid's value by its sideways ground displacement over the track's half width (in a pivot turn the
+        # ends of the track leave their own rut this way).  A record is kept only below the original surface
+        # on soil (``node_forces``; elsewhere NO_RECORD), so where the node and its upwind neighbour both
+        # have one the soil has been under this track since it came into it, and the record is its whole
+        # state, every pass included (it took the grid's value there): the grid is not read.  The grid gives
+        # back only a blend of the node's rut with its neighbours' (written at the nearest memory node; at
+        # rest a comb), which would reload the node on a rut not its own, let it creep by an amount that
+        # depends on dt and the grid, and ratchet the records up.  Where the soil enters the track, the
+        # larger of the two.  At rest the node sits on exactly its own rut
+        g = 0.0
+        if not rig_ and d > 0.0:
+            mi, mj, mtx, mty = memory_cell(gv, wx, wy)
+            if mi >= 0:
+                g = rut_bilinear(tmap, trut, bmap, brut, mi, mj, mtx, mty)
         cr = 0.0
+        held = False
         if not rig_:
+            gvx, gvy = ground_velocity(R, vel, om, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+            u = gvx * hxx + gvy * hyy
             cr = st[cbase + nidx]
-            up = nidx - 1 if vfw >= 0.0 else nidx + 1
+            held = cr >= 0.0
+            if cr < 0.0:
+                cr = 0.0
+            up = nidx - 1 if u >= 0.0 else nidx + 1
             if 0 <= up < N_NODES:
                 ex = nodes[NR.x, nidx] - nodes[NR.x, up]
-                f = abs(vfw) * dt / abs(ex) if abs(ex) > 1e-12 else 1.0
+                f = abs(u) * dt / abs(ex) if abs(ex) > 1e-12 else 1.0
                 if f > 1.0:
                     f = 1.0
-                cr += f * (st[cbase + up] - cr)
+                cu = st[cbase + up]
+                if f > 0.0 and cu < 0.0:
+                    held = False
+                cr += f * ((cu if cu > 0.0 else 0.0) - cr)
             else:
                 # upwind of the chain's end node: soil no node of this track touched (what earlier passes left
                 # is in the grid), over the spacing to its neighbour on the other side
                 dn = nidx + 1 if up < 0 else nidx - 1
                 ex = abs(nodes[NR.x, nidx] - nodes[NR.x, dn])
-                f = abs(vfw) * dt / ex if ex > 1e-12 else 1.0
+                f = abs(u) * dt / ex if ex > 1e-12 else 1.0
                 cr -= (f if f < 1.0 else 1.0) * cr
+                if f > 0.0:
+                    held = False
+            fl = abs(gvy * hxx - gvx * hyy) * dt / (0.5 * b)
+            cr += (fl if fl < 1.0 else 1.0) * (g - cr)
         nodes[NR.rut_cr, nidx] = cr
-        # above the original surface a node cannot touch the soil (ruts only lower it): no rut lookup
         rr = 0.0
         if not rig_ and d > 0.0:
-            mi, mj, mtx, mty = memory_cell(gv, wx, wy)
-            if mi >= 0:
-                rr = rut_bilinear(tmap, trut, bmap, brut, mi, mj, mtx, mty)
-            if cr > rr:
-                rr = cr
+            rr = g if (g > cr and not held) else cr
         nodes[NR.soil, nidx] = sk
         nodes[NR.delta, nidx] = d
         nodes[NR.rut, nidx] = rr
@@ -410,6 +453,20 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
         if (vfw >= 0.0 and n_exit < LAST_VERTEX) or (vfw < 0.0 and n_exit > N_SEG):
             n_exit = -1
     d_exit = -2.0 * gv[2] if vfw >= 0.0 else 2.0 * gv[2]
+    # the rut the soil keeps where it leaves the track: the last loaded node on soil downstream of the
+    # ground's flow along this track (the ground speed at the side's centre line below the CG), while it
+    # moves, writes its record along its path.  Under the track only yielding nodes write; a stretch of soil
+    # that no node compacted while yielding over it (a bounce, a node reloading on its own record) would be
+    # a hole in the grid, which a later pass would read as virgin soil
+    gcx, gcy = ground_velocity(R, vel, om, 0.0, ys, 0.0)
+    u_side = gcx * hx + gcy * hy
+    n_rx = -1
+    if abs(u_side) * dt > 1e-3 * gv[5]:
+        for k in range(N_NODES):
+            c = N_NODES - 1 - k if u_side >= 0.0 else k
+            if nodes[NR.p, c] > 0.0 and nodes[NR.soil, c] >= 0.0 and nodes[NR.rigid, c] < 0.5:
+                n_rx = c
+                break
     for step_i in range(N_NODES):
         nidx = step_i if order_fwd else N_NODES - 1 - step_i
         st[ST.ps_prev + s * N_NODES + nidx] = nodes[NR.ps, nidx]
@@ -417,7 +474,12 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
         # substep's record starts the path the multi-pass write interpolates along
         cidx = ST.rut_carry + s * N_NODES + nidx
         z_prev = st[cidx]
-        st[cidx] = nodes[NR.rut, nidx] if nodes[NR.rut, nidx] > nodes[NR.rut_cr, nidx] else nodes[NR.rut_cr, nidx]
+        if nodes[NR.soil, nidx] >= 0.0 and nodes[NR.rigid, nidx] < 0.5 and nodes[NR.delta, nidx] > 0.0:
+            st[cidx] = nodes[NR.rut, nidx] if nodes[NR.rut, nidx] > nodes[NR.rut_cr, nidx] else nodes[NR.rut_cr, nidx]
+        else:
+            # above the original surface, on pavement or off the map: the soil under the node is not known
+            # to the record (the grid's ruts are read where it comes below the surface)
+            st[cidx] = NO_RECORD
         if N_SEG <= nidx <= LAST_VERTEX and nodes[NR.soil, nidx] >= 0.0:
             # mean sinkage over the bottom run, first to last road wheel vertex (Bekker's plate length): the
             # sinkage below the original surface (0 where the track is above it) over every node's length,
@@ -458,11 +520,30 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
                 cidx = ST.rut_carry + s * N_NODES + nidx
                 if zp > st[cidx]:
                     st[cidx] = zp
-                # along the node's path over the substep (the hull's motion over the ground), from its last
-                # record (0: none, the path starts at its sinkage now) to its plastic sinkage now
+                # along the node's path over the ground in the substep (its own ground velocity), from its
+                # last record (none: the path starts at its sinkage now) to its plastic sinkage now.  At rest
+                # over the node's own length of track (half way to each neighbour, along the heading): the
+                # standing track's rut is then whole in the grid, not a comb of its nodes' points
                 z0 = z_prev if z_prev > 0.0 else zp
-                if not write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, hx, hy, eyhx, eyhy, 0.5 * b, vfw * dt,
-                                   z0, zp):
+                gvx, gvy = ground_velocity(R, vel, om, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+                dx = gvx * dt
+                dy = gvy * dt
+                if dx * dx + dy * dy < 1e-6 * gv[5] * gv[5]:
+                    ha = nodes[NR.hf, nidx]
+                    hb = nodes[NR.hr, nidx]
+                    ok = write_trace(tmap, trut, tpmax, tcount, gv, wx + ha * hx, wy + ha * hy, (ha + hb) * hx,
+                                     (ha + hb) * hy, eyhx, eyhy, 0.5 * b, zp, zp)
+                else:
+                    ok = write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, dx, dy, eyhx, eyhy, 0.5 * b, z0, zp)
+                if not ok:
+                    status |= STATUS_STATE_FULL
+            if nidx == n_rx:
+                cidx = ST.rut_carry + s * N_NODES + nidx
+                rec = st[cidx]
+                wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+                gvx, gvy = ground_velocity(R, vel, om, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+                if not write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, gvx * dt, gvy * dt, eyhx, eyhy, 0.5 * b,
+                                   z_prev if z_prev > 0.0 else rec, rec):
                     status |= STATUS_STATE_FULL
             w_len = lf + lr
             wk[W.wsum + s] += w_len

@@ -59,6 +59,8 @@ N_FRONT = N_SEG + 1          # nodes on the straight front run, sprocket bottom 
 N_REAR_WRAP = 2              # nodes at 30 and 60 deg behind the rear wheel's lowest point
 N_NODES = N_FRONT + N_SPANS * N_SEG + N_REAR_WRAP   # 28 per side
 LAST_VERTEX = N_SEG * N_WHEELS                      # node 25, the rear wheel's vertex
+NO_RECORD = -1.0                                     # ``rut_carry`` of a node without a rut record (placed, or its
+                                                     # soil memory replaced): it reads the grid
 N_AXES = 6                   # ISO 2631-1 seat axes: x, y, z, roll, pitch, yaw
 N_BIQUAD = 4                 # biquad sections per axis
 
@@ -123,7 +125,8 @@ STATE = Layout("state", [
                                          "(the damping's elastic rate) [side, node]"),
     ("rut_carry", N_SIDES * N_NODES, "m", "the multi-pass rut under each node at the last substep, its own "
                                           "plastic sinkage included (carried with the ground under the hull "
-                                          "at the next: the soil a node compacted a substep ago) [side, node]"),
+                                          "at the next: the soil a node compacted a substep ago; NO_RECORD "
+                                          "after placing or replacing the memory) [side, node]"),
     ("iso_z", N_AXES * N_BIQUAD * 2, "-", "ISO 2631 filter states [axis, biquad, 2]"),
     ("cushion_z", 2, "m/s^2", "seat cushion filter state (one biquad; stays 0 with the seat cushion off)"),
     ("loop_len", N_SIDES, "m", "the loop's kinematic length (vertex chords, front and top runs) at the last "

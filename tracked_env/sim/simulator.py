@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from tracked_env.params import N_PARAMS, N_SOIL_COLS, PA, VehicleParams, pack_vehicle
-from tracked_env.sim.layout import (CMD, N_ACT, N_ARMS, N_OPTS, N_SIDES, N_WHEELS, N_CMD, N_OUT, N_STATE, N_WORK,
+from tracked_env.sim.layout import (CMD, NO_RECORD, N_ACT, N_ARMS, N_OPTS, N_SIDES, N_WHEELS, N_CMD, N_OUT, N_STATE, N_WORK,
                                     N_NODES, OPT_LUT, OUT, ST,
                                     STATE, STATUS_DIVERGED, STATUS_OFF_MAP, STATUS_STATE_FULL,
                                     STATUS_UNCONVERGED)
@@ -36,6 +36,7 @@ def initial_state(vp: VehicleParams, x: float, y: float, z_ground: float, yaw: f
     q[:, :N_ARMS] = vp.arm_angle_static
     st[STATE["q"]] = q.ravel()
     st[STATE["sprocket_speed"]] = speed / vp.sprocket_radius
+    st[STATE["rut_carry"]] = NO_RECORD
     return st
 
 
@@ -311,7 +312,7 @@ class Simulator:
     def _assign_state(self, env: int, src) -> None:
         """Vehicle ``env``'s own tiles := what ``src`` holds beyond its slot's shared old ruts; the rut records
         its track nodes carry (``rut_carry``) are cleared: they belonged to the memory replaced."""
-        self.state[env, ST.rut_carry:ST.rut_carry + N_SIDES * N_NODES] = 0.0
+        self.state[env, ST.rut_carry:ST.rut_carry + N_SIDES * N_NODES] = NO_RECORD
         self.tmap[env] = -1
         part = self.state_of(env).own_part(src)
         while part[3] >= self._grow_at:                 # room to drive on before the next growth check
@@ -321,7 +322,7 @@ class Simulator:
     def reset_state(self, env: int = 0) -> None:
         """Vehicle ``env``'s soil memory back to its terrain's base state (and its nodes' carried rut records
         cleared)."""
-        self.state[env, ST.rut_carry:ST.rut_carry + N_SIDES * N_NODES] = 0.0
+        self.state[env, ST.rut_carry:ST.rut_carry + N_SIDES * N_NODES] = NO_RECORD
         self.state_of(env).assign(self.bank.terrains[self.slot[env]].base_state)
 
     @property
