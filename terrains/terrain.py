@@ -246,7 +246,9 @@ class Terrain:
         return self.base_state.copy()
 
     def reset_state(self) -> None:
-        """Back to the base state, in place (a simulator driving on this terrain sees it at once)."""
+        """Back to the base state, in place (a simulator driving on this terrain sees the grid at once; a
+        vehicle standing on it keeps its track nodes' rut records until the soil under them moves on, so use
+        ``Simulator.reset_state``, which clears them too, to reset under a standing vehicle)."""
         self.state.assign(self.base_state)
 
     # constructors -----------------------------------------------------------------------------------

@@ -1064,6 +1064,11 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
       rest (|D| < cell / 1000) the same lines along the node's own length of track instead, from hr behind
       its point to hf ahead of it along the heading, all at z now (the point write above where hf + hr is
       below cell / 1000).
+    * Record writes: the rut's exit node (the last loaded node on soil, not rigid, downstream of the ground's
+      flow along the track: the velocity of the body point (0, y_side, 0) along the heading, when it moves
+      more than cell / 1000 in the step), and every loaded soil node that does not yield but moves sideways
+      over the ground faster than 0.05 m/s, write their record (below, after the yield) along their path,
+      from the record of the step before (where that is <= 0, the record now) to the record now.
     * Rut carry: every node's record for the next step is the larger of its ``rut`` and ``rut_cr``, raised to
       the plastic sinkage where it yields, where it is below the original surface on soil (delta > 0, not
       rigid, on the map); -1 (none) elsewhere (``rut_carry`` (28,) in the result).
@@ -1214,8 +1219,11 @@ def node_forces(R, pos, vel, omega, y_side, b, dt, heading, lateral, sprocket_bo
                 line_write(wpt[:2] + nd["hf"] * hh, (nd["hf"] + nd["hr"]) * hh, z_plastic, z_plastic, wpt)
             else:
                 line_write(wpt[:2], dpath, zprev if zprev > 0.0 else z_plastic, z_plastic, wpt)
-        if n == n_rut_exit:
-            # the soil leaving the track keeps the record of its last loaded node
+        u_pt = (vel + R @ _cross(omega, body[n]))[:2]
+        sideways = abs(float(u_pt @ np.array([-heading[1], heading[0]], float))) > 0.05
+        if n == n_rut_exit or (nd["rigid"] < 0.5 and nd["yld"] <= 0.5 and sideways):
+            # the soil leaving the track keeps the record of its last loaded node; turning, a loaded node that
+            # does not yield but moves sideways over the ground (faster than 0.05 m/s) writes its record too
             wpt = pos + R @ body[n]
             rec = res["rut_carry"][n]
             zprev = -1.0 if carry_prev is None else float(carry_prev[n])

@@ -10,7 +10,7 @@ issue 12 (the converged track and contact, dt = 2 ms) and issue 13 (the ride cal
 memory, the 2.12 m contact, the stiffer first bar) and issue 14 (the carried rut, the multi-pass write along each node's path, the soil memory's own grid (default: the
 elevation grid); the state vector gained ``rut_carry``; then each node's own ground velocity for the carry
 and the write, the record kept where the soil was under the track (NO_RECORD elsewhere, also on pavement:
-the rigid digests changed too), the footprint write at rest and the rut's exit write) changed the physics on purpose and
+the rigid digests changed too), the footprint write at rest, the rut's exit write and the sideways record write) changed the physics on purpose and
 re-recorded them, on this machine kind (x86_64, numpy 2.4, numba 0.68).  They pin behaviour, not physics: an issue that changes the physics on
 purpose re-records them (``python tests/test_bitwise.py`` prints the current values) and says so.
 
@@ -35,14 +35,14 @@ PRESETS = ("rigid_rough", "sandy_loam", "driving_area", "snow")
 
 EXPECTED = {
     "single/rigid_rough": "de6feab30b714d2bb910436d42fc692aae96ec8f02d76590ac8c722f4b4e4241",
-    "single/sandy_loam": "33af2c58486f3bd96ea339ba96fa5d120d004cd24cd51a13b5696520e3364e60",
-    "single/driving_area": "8c8c94236c871358537b7da2f4643c2364b781fcf2ac3a3a6e6b2c499a7a4e74",
-    "single/snow": "c55a2c0aab740d93d9adbe28ed36cea980c0ebcb7a78ce3971b637f39b543ebb",
+    "single/sandy_loam": "33b3728300d98f61d3b03d34a1d03f34a7f7573b32711dc6887e0d2620687456",
+    "single/driving_area": "c7f34a1ab46f54ec03dcb2f0d4471c13c7ce8bafcf14ccb52ea2f04e4a047faa",
+    "single/snow": "6fb6ee268e94006cd564421e8ea826cd99b43e17bbecac429c0350f1bbaa49fc",
     "vector/rigid_rough": "c35e0acd14e9342ca6eb2269364b1e994b1e4899d67d1214c0d76990389bacd9",
-    "vector/sandy_loam": "200ab5e4d8f1b3aa844eadd8a9c2a7a1d2758136d03d8cde255498711b24242f",
-    "vector/driving_area": "3773a3f81759769f95b80bd4db40f72babe9ed155f815ecb5d00720070629028",
-    "vector/snow": "db697c75ace48ed8991aba407bf4e60778225aefe1f0fcab79bdbf16ab3b555b",
-    "simulator/sandy_loam": "55f499ad23c088c93f5ceb321e4265b773509ce4744f6698143d2ee9baf4b6a4",
+    "vector/sandy_loam": "54fad4e90d002742fc67df55abbc42e8822960ddc87ff6be3122c1593517286a",
+    "vector/driving_area": "ee27f9a9e1102bc2c5f0222b3149d1d7f0cd32f28a4fdb1b7759631f9ada95c8",
+    "vector/snow": "f5d01a1441ada3630ed5e5096069fe437f1d987978bd4c7680e1f8f83f9be903",
+    "simulator/sandy_loam": "5a29ef873bdb835b43dd8eacb2d940a24a1c1fd21e6de38c8cb4fd24e5e0f64c",
     "simulator/rigid_obstacles": "3609dffa7dac645d5d065af4f5e1f6ff35f63f83b41406c996c1da6ebf2c1376",
 }
 

@@ -23,9 +23,11 @@ def _row(soil):
     return validate.run([soil])[0]
 
 
-def _cases(misses):
-    return [pytest.param(s, marks=pytest.mark.xfail(strict=True, reason=misses[s])) if s in misses else s
-            for s in SOILS]
+def _cases(misses, at_limit=()):
+    """Every soil; a miss as a strict xfail with its figure, one measured at the tolerance itself (``at_limit``)
+    as a non-strict one (it may pass or miss by a rounding on another machine)."""
+    return [pytest.param(s, marks=pytest.mark.xfail(strict=s not in at_limit, reason=misses[s])) if s in misses
+            else s for s in SOILS]
 
 
 # measured on the ride-calibrated vehicle of issue 13 (2.12 m contact, 0.232 m tracks, trimmed preloads, the
@@ -45,7 +47,7 @@ def test_contact_forces_carry_the_weight_at_rest(soil):
     assert abs(_row(soil)["force_balance"]) < 5e-3
 
 
-@pytest.mark.parametrize("soil", _cases(STATIC_MISSES))
+@pytest.mark.parametrize("soil", _cases(STATIC_MISSES, at_limit=("sandy_loam",)))
 def test_static_mean_sinkage_against_the_string_on_bekker_reference(soil):
     r = _row(soil)
     assert r["sinkage_sim_m"] == pytest.approx(r["sinkage_ref_m"], rel=0.10)

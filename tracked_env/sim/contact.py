@@ -55,8 +55,9 @@ def write_trace(tmap, trut, tpmax, tcount, gv, x, y, dx, dy, eyx, eyy, half_widt
     (x, y), its plastic sinkage rising from z0 to z1 [m].  Every memory-grid node the path passes (across
     the track width: lines half a memory cell apart along the hull's lateral unit vector (eyx, eyy), each
     sampled every half cell, a sample's nearest node: whatever the heading, a line crosses every node's
-    cell within a quarter cell of its centre, over more than half a cell, so no node inside the swept band
-    is missed) whose projection on the path lies in (0, 1] of it
+    cell within a quarter cell of its centre, over more than half a cell, so no memory node inside the band
+    this node's lines sweep is missed; soil no writing node passes over is another matter, see
+    ``node_forces``) whose projection on the path lies in (0, 1] of it
     takes the sinkage the node had there, z0 + s (z1 - z0), with max semantics: the rut a memory node keeps
     is the node's at the memory node, not the largest of the samples written into its cell (a bias that
     would grow with the samples per cell, the smaller v dt).  At rest (a path below a thousandth of a cell)
@@ -185,7 +186,8 @@ def node_soil(R, pos, st, s, ys, b, dt, nodes, wk, elev, soil_index, soil_scale,
         # ends of the track leave their own rut this way).  A record is kept only below the original surface
         # on soil (``node_forces``; elsewhere NO_RECORD), so where the node and its upwind neighbour both
         # have one the soil has been under this track since it came into it, and the record is its whole
-        # state, every pass included (it took the grid's value there): the grid is not read.  The grid gives
+        # state, every pass included (it took the grid's value there): the grid is not read (but for the
+        # sideways relaxation above, which only acts while the node moves sideways).  The grid gives
         # back only a blend of the node's rut with its neighbours' (written at the nearest memory node; at
         # rest a comb), which would reload the node on a rut not its own, let it creep by an amount that
         # depends on dt and the grid, and ratchet the records up.  Where the soil enters the track, the
@@ -420,7 +422,12 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
     Walks the nodes in the belt's direction of travel (the shear displacement ``st[j]`` accumulates from the
     first contact to the rear, through unloaded gaps between the wheels).  At a node carrying pressure p
     [Pa]: where the soil yields, the plastic sinkage (total less the elastic p / k_u of Wong's line through
-    the new largest sinkage, ``soil.plastic_sinkage``) goes into the multi-pass tiles across the track width;
+    the new largest sinkage, ``soil.plastic_sinkage``) goes into the multi-pass tiles across the track width
+    along the node's path over the ground (``write_trace``; standing, over its own length of track); the
+    rut's exit node (the last loaded soil node downstream of the ground's flow along the track) and, turning,
+    every loaded soil node moving sideways faster than ``V_EXIT`` write their record the same way.  Each
+    node's record for the next substep (``st[rut_carry]``, read by ``node_soil``) is its rut, raised by the
+    plastic sinkage, below the original surface on soil, and ``NO_RECORD`` elsewhere;
     Janosi-Hanamoto shear from the transported j, plus the shear displacement the passes before left in the
     soil under the node (``soil.repeated_shear``, the second tile pool ``tpmax`` over the slot's shared
     ``bshear`` (map ``bmap``) read at the nearest grid node, ``state.shear_nearest``), acts on the hull
@@ -537,14 +544,20 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
                     ok = write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, dx, dy, eyhx, eyhy, 0.5 * b, z0, zp)
                 if not ok:
                     status |= STATUS_STATE_FULL
-            if nidx == n_rx:
-                cidx = ST.rut_carry + s * N_NODES + nidx
-                rec = st[cidx]
-                wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+            if nodes[NR.rigid, nidx] < 0.5:
+                # the record written along the node's path where the soil leaves the track (the exit node) and,
+                # turning, under every loaded node that moves sideways over the ground: soil carried sideways
+                # past the width the yielding nodes wrote can sit under nodes that stand on its record and
+                # never yield (a hole in the grid, read by a later pass as virgin soil)
                 gvx, gvy = ground_velocity(R, vel, om, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
-                if not write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, gvx * dt, gvy * dt, eyhx, eyhy, 0.5 * b,
-                                   z_prev if z_prev > 0.0 else rec, rec):
-                    status |= STATUS_STATE_FULL
+                side = gvy * hx - gvx * hy
+                if nidx == n_rx or ((side > V_EXIT or side < -V_EXIT) and nodes[NR.yld, nidx] <= 0.5):
+                    cidx = ST.rut_carry + s * N_NODES + nidx
+                    rec = st[cidx]
+                    wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+                    if not write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, gvx * dt, gvy * dt, eyhx, eyhy,
+                                       0.5 * b, z_prev if z_prev > 0.0 else rec, rec):
+                        status |= STATUS_STATE_FULL
             w_len = lf + lr
             wk[W.wsum + s] += w_len
             if nodes[NR.delta, nidx] > wk[W.sink_max + s]:

@@ -59,8 +59,9 @@ N_FRONT = N_SEG + 1          # nodes on the straight front run, sprocket bottom 
 N_REAR_WRAP = 2              # nodes at 30 and 60 deg behind the rear wheel's lowest point
 N_NODES = N_FRONT + N_SPANS * N_SEG + N_REAR_WRAP   # 28 per side
 LAST_VERTEX = N_SEG * N_WHEELS                      # node 25, the rear wheel's vertex
-NO_RECORD = -1.0                                     # ``rut_carry`` of a node without a rut record (placed, or its
-                                                     # soil memory replaced): it reads the grid
+NO_RECORD = -1.0                                     # ``rut_carry`` of a node without a rut record (placed, its
+                                                     # soil memory replaced, above the original surface, on
+                                                     # pavement or off the map): it reads the grid
 N_AXES = 6                   # ISO 2631-1 seat axes: x, y, z, roll, pitch, yaw
 N_BIQUAD = 4                 # biquad sections per axis
 
