@@ -518,10 +518,15 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
             # multi-pass: plastic sinkage = total less the elastic part of Wong's unloading line through the
             # new largest sinkage, k_u = k_0 + A_u delta; the surface is the plastic rut (no spring-back
             # of the surface: the elastic p/k_u, 1-3 mm here, recovers under the track only)
-            if nodes[NR.yld, nidx] > 0.5:
+            yielding = nodes[NR.yld, nidx] > 0.5
+            on_soil = nodes[NR.rigid, nidx] < 0.5
+            if yielding or on_soil:
+                # the node's world point and its own velocity over the ground (both writes below)
+                wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+                gvx, gvy = ground_velocity(R, vel, om, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
+            if yielding:
                 # the elastic-plastic pressure only: damping is a rate effect, not compaction
                 ps = nodes[NR.ps, nidx]
-                wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
                 zp = plastic_sinkage(nodes[NR.delta, nidx], ps, nodes[NR.k_u, nidx], nodes[NR.k_u0, nidx],
                                      nodes[NR.a_u, nidx])
                 cidx = ST.rut_carry + s * N_NODES + nidx
@@ -532,7 +537,6 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
                 # over the node's own length of track (half way to each neighbour, along the heading): the
                 # standing track's rut is then whole in the grid, not a comb of its nodes' points
                 z0 = z_prev if z_prev > 0.0 else zp
-                gvx, gvy = ground_velocity(R, vel, om, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
                 dx = gvx * dt
                 dy = gvy * dt
                 if dx * dx + dy * dy < 1e-6 * gv[5] * gv[5]:
@@ -544,17 +548,15 @@ def node_forces(R, pos, vel, om, st, s, ys, b, dt, hx, hy, eyhx, eyhy, Sx, Sz, n
                     ok = write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, dx, dy, eyhx, eyhy, 0.5 * b, z0, zp)
                 if not ok:
                     status |= STATUS_STATE_FULL
-            if nodes[NR.rigid, nidx] < 0.5:
+            if on_soil:
                 # the record written along the node's path where the soil leaves the track (the exit node) and,
                 # turning, under every loaded node that moves sideways over the ground: soil carried sideways
                 # past the width the yielding nodes wrote can sit under nodes that stand on its record and
                 # never yield (a hole in the grid, read by a later pass as virgin soil)
-                gvx, gvy = ground_velocity(R, vel, om, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
                 side = gvy * hx - gvx * hy
-                if nidx == n_rx or ((side > V_EXIT or side < -V_EXIT) and nodes[NR.yld, nidx] <= 0.5):
+                if nidx == n_rx or ((side > V_EXIT or side < -V_EXIT) and not yielding):
                     cidx = ST.rut_carry + s * N_NODES + nidx
                     rec = st[cidx]
-                    wx, wy, _ = to_world(R, pos, nodes[NR.x, nidx], ys, nodes[NR.z, nidx])
                     if not write_trace(tmap, trut, tpmax, tcount, gv, wx, wy, gvx * dt, gvy * dt, eyhx, eyhy,
                                        0.5 * b, z_prev if z_prev > 0.0 else rec, rec):
                         status |= STATUS_STATE_FULL
